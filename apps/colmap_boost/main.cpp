@@ -1,0 +1,24 @@
+#include <exception>
+#include <iostream>
+
+#include "commands.hpp"
+
+int main(int argc, char** argv) {
+  CLI::App app{
+      "colmap_boost: boost keypoint descriptors with FeatureBooster networks (CVPR 2023), "
+      "COLMAP-style."};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", std::string(FEATUREBOOSTER_VERSION));
+  add_convert_command(app);
+  add_models_command(app);
+  add_boost_image_command(app);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  } catch (const std::exception& e) {
+    std::cerr << "error: " << e.what() << '\n';
+    return 1;
+  }
+  return 0;
+}

@@ -1,0 +1,34 @@
+# The registry is data: src/registry.json is compiled in from a generated source file.
+file(READ "${CMAKE_CURRENT_SOURCE_DIR}/registry.json" FEATUREBOOSTER_REGISTRY_JSON)
+configure_file(registry_data.cpp.in "${CMAKE_CURRENT_BINARY_DIR}/registry_data.cpp" @ONLY)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS registry.json)
+
+add_library(featurebooster
+  booster.cpp
+  config.cpp
+  feature_files.cpp
+  file_io.cpp
+  geometry.cpp
+  model_loading.cpp
+  network.cpp
+  pickle_state_dict.cpp
+  safetensors.cpp
+  torch_checkpoint.cpp
+  zip_archive.cpp
+  "${CMAKE_CURRENT_BINARY_DIR}/registry_data.cpp")
+add_library(featurebooster::featurebooster ALIAS featurebooster)
+
+target_include_directories(featurebooster
+  PUBLIC "$<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>" "$<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>"
+  PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}")
+target_link_libraries(featurebooster
+  PUBLIC Eigen3::Eigen opencv_core opencv_features2d nlohmann_json::nlohmann_json
+  PRIVATE ZLIB::ZLIB $<BUILD_INTERFACE:featurebooster_warnings>)
+target_compile_definitions(featurebooster PRIVATE
+  FEATUREBOOSTER_MODEL_DIR="${FEATUREBOOSTER_MODEL_DIR}"
+  FEATUREBOOSTER_SOURCE_MODEL_DIR="${PROJECT_SOURCE_DIR}/models")
+set_target_properties(featurebooster PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR})
+
+install(TARGETS featurebooster EXPORT featureboosterTargets
+  LIBRARY DESTINATION "${CMAKE_INSTALL_LIBDIR}"
+  ARCHIVE DESTINATION "${CMAKE_INSTALL_LIBDIR}")

@@ -1,0 +1,146 @@
+#include "featurebooster/booster.hpp"
+
+#include <opencv2/core.hpp>
+
+#include "featurebooster/error.hpp"
+#include "featurebooster/geometry.hpp"
+#include "network.hpp"
+
+namespace featurebooster {
+namespace {
+
+void check_finite(const RowMatrixXf& m, const char* what) {
+  if (!m.allFinite()) {
+    for (Eigen::Index i = 0; i < m.rows(); ++i) {
+      if (!m.row(i).allFinite()) {
+        throw Error(std::string(what) + " of keypoint " + std::to_string(i) +
+                    " contain NaN or infinite values");
+      }
+    }
+  }
+}
+
+RowMatrixXu8 mat_to_u8(const cv::Mat& m) {
+  RowMatrixXu8 out(m.rows, m.cols);
+  for (int i = 0; i < m.rows; ++i) {
+    std::copy(m.ptr<unsigned char>(i), m.ptr<unsigned char>(i) + m.cols, out.row(i).data());
+  }
+  return out;
+}
+
+RowMatrixXf mat_to_f32(const cv::Mat& m) {
+  RowMatrixXf out(m.rows, m.cols);
+  for (int i = 0; i < m.rows; ++i) {
+    std::copy(m.ptr<float>(i), m.ptr<float>(i) + m.cols, out.row(i).data());
+  }
+  return out;
+}
+
+// The network's descriptor input from an OpenCV descriptor matrix, per the feature's recipe.
+RowMatrixXf descriptors_from_mat(const ModelConfig& c, const cv::Mat& d) {
+  switch (c.descriptor_input) {
+    case DescriptorInput::kBitsPlusMinusOne:
+      if (d.type() != CV_8U || d.cols * 8 != c.descriptor_dim) {
+        throw Error("model '" + c.name + "' expects CV_8U descriptors of " +
+                    std::to_string(c.descriptor_dim / 8) + " bytes, got " + std::to_string(d.cols) +
+                    " columns of type " + std::to_string(d.type()));
+      }
+      return unpack_bits_pm1(mat_to_u8(d));
+    case DescriptorInput::kL2Normalized: {
+      if (d.type() == CV_8U) return sift_from_uint8(mat_to_u8(d));
+      if (d.type() != CV_32F) throw Error("descriptors must be CV_8U or CV_32F");
+      RowMatrixXf f = mat_to_f32(d);
+      l2_normalize_rows(f);
+      return f;
+    }
+    case DescriptorInput::kFloat:
+      if (d.type() != CV_32F) throw Error("model '" + c.name + "' expects CV_32F descriptors");
+      return mat_to_f32(d);
+  }
+  throw Error("unknown descriptor recipe");
+}
+
+}  // namespace
+
+Booster::Booster(ModelConfig config, std::shared_ptr<const Network> network)
+    : config_(std::move(config)), network_(std::move(network)) {}
+
+Booster Booster::load(const std::string& model, const std::string& config) {
+  LoadedModel m = load_model(model, config);
+  try {
+    auto network = std::make_shared<const Network>(m.config, m.tensors);
+    return Booster(std::move(m.config), std::move(network));
+  } catch (const Error& e) {
+    throw Error(m.weights_path + ": " + e.what());
+  }
+}
+
+Booster Booster::from_tensors(const ModelConfig& config, const TensorMap& tensors) {
+  return Booster(config, std::make_shared<const Network>(config, tensors));
+}
+
+const ModelConfig& Booster::config() const { return config_; }
+
+RowMatrixXf Booster::boost(const RowMatrixXf& geometry, const RowMatrixXf& descriptors) const {
+  const std::string model = "model '" + config_.name + "'";
+  if (descriptors.rows() > 0 && descriptors.cols() != config_.descriptor_dim) {
+    throw Error(model + " expects descriptors of width " + std::to_string(config_.descriptor_dim) +
+                ", got " + std::to_string(descriptors.cols()));
+  }
+  if (geometry.rows() > 0 && geometry.cols() != config_.keypoint_dim) {
+    throw Error(model + " expects geometry of width " + std::to_string(config_.keypoint_dim) +
+                ", got " + std::to_string(geometry.cols()));
+  }
+  if (geometry.rows() != descriptors.rows()) {
+    throw Error("geometry has " + std::to_string(geometry.rows()) + " rows but descriptors have " +
+                std::to_string(descriptors.rows()));
+  }
+  if (descriptors.rows() == 0) return RowMatrixXf(0, config_.output_dim);
+  check_finite(geometry, "geometry values");
+  check_finite(descriptors, "descriptor values");
+  return network_->forward(geometry, descriptors);
+}
+
+void Booster::boost(const float* geometry, const float* descriptors, std::size_t n,
+                    float* out) const {
+  const auto rows = static_cast<Eigen::Index>(n);
+  const RowMatrixXf g = Eigen::Map<const RowMatrixXf>(geometry, rows, config_.keypoint_dim);
+  const RowMatrixXf d = Eigen::Map<const RowMatrixXf>(descriptors, rows, config_.descriptor_dim);
+  Eigen::Map<RowMatrixXf>(out, rows, config_.output_dim) = boost(g, d);
+}
+
+RowMatrixXu8 Booster::boost_binary(const RowMatrixXf& geometry,
+                                   const RowMatrixXf& descriptors) const {
+  if (!config_.binary) throw Error("model '" + config_.name + "' gives float descriptors");
+  return pack_signs(boost(geometry, descriptors));
+}
+
+cv::Mat Booster::boost(const std::vector<cv::KeyPoint>& keypoints, const cv::Mat& descriptors,
+                       cv::Size image_size) const {
+  if (config_.geometry != GeometryInput::kXYScaleOrientation) {
+    throw Error("model '" + config_.name +
+                "' needs keypoint scores; use boost(geometry, descriptors) with x, y, score");
+  }
+  if (static_cast<int>(keypoints.size()) != descriptors.rows) {
+    throw Error(std::to_string(keypoints.size()) + " keypoints but " +
+                std::to_string(descriptors.rows) + " descriptor rows");
+  }
+  if (keypoints.empty()) {
+    return config_.binary ? cv::Mat(0, config_.output_dim / 8, CV_8U)
+                          : cv::Mat(0, config_.output_dim, CV_32F);
+  }
+  const RowMatrixXf g = geometry_from_opencv(keypoints, config_.opencv_size_divisor,
+                                             image_size.width, image_size.height);
+  const RowMatrixXf out = boost(g, descriptors_from_mat(config_, descriptors));
+  if (config_.binary) {
+    const RowMatrixXu8 bits = pack_signs(out);
+    cv::Mat m(static_cast<int>(bits.rows()), static_cast<int>(bits.cols()), CV_8U);
+    std::copy(bits.data(), bits.data() + bits.size(), m.ptr<unsigned char>());
+    return m;
+  }
+  cv::Mat m(static_cast<int>(out.rows()), static_cast<int>(out.cols()), CV_32F);
+  std::copy(out.data(), out.data() + out.size(), m.ptr<float>());
+  return m;
+}
+
+}  // namespace featurebooster

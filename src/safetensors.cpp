@@ -1,0 +1,119 @@
+#include <cstring>
+#include <nlohmann/json.hpp>
+
+#include "featurebooster/error.hpp"
+#include "featurebooster/weights.hpp"
+#include "file_io.hpp"
+
+namespace featurebooster {
+namespace {
+
+using nlohmann::json;
+
+constexpr std::uint64_t kMaxHeader = 100U << 20;  // the format's own limit
+
+std::uint64_t read_le64(const unsigned char* p) {
+  std::uint64_t v = 0;
+  for (int i = 7; i >= 0; --i) v = (v << 8) | p[i];
+  return v;
+}
+
+std::int64_t checked_numel(const std::vector<std::int64_t>& shape, const std::string& where) {
+  std::int64_t n = 1;
+  for (std::int64_t d : shape) {
+    if (d < 0) throw Error(where + " has a negative dimension");
+    if (d != 0 && n > (std::int64_t{1} << 40) / d) throw Error(where + " is impossibly large");
+    n *= d;
+  }
+  return n;
+}
+
+}  // namespace
+
+SafetensorsFile read_safetensors(const std::string& path) {
+  const std::vector<unsigned char> bytes = detail::read_file_bytes(path);
+  if (bytes.size() < 8) throw Error(path + ": truncated safetensors file (no header length)");
+  const std::uint64_t header_len = read_le64(bytes.data());
+  if (header_len > kMaxHeader || header_len > bytes.size() - 8) {
+    throw Error(path + ": safetensors header length " + std::to_string(header_len) +
+                " exceeds the file (" + std::to_string(bytes.size()) +
+                " bytes): truncated or corrupt");
+  }
+  json header;
+  try {
+    header =
+        json::parse(bytes.begin() + 8, bytes.begin() + 8 + static_cast<std::ptrdiff_t>(header_len));
+  } catch (const json::exception& e) {
+    throw Error(path + ": safetensors header is not valid JSON: " + e.what());
+  }
+  if (!header.is_object()) throw Error(path + ": safetensors header is not a JSON object");
+  const std::uint64_t data_start = 8 + header_len;
+  const std::uint64_t data_len = bytes.size() - data_start;
+
+  SafetensorsFile file;
+  for (const auto& [name, info] : header.items()) {
+    if (name == "__metadata__") {
+      if (!info.is_object()) throw Error(path + ": __metadata__ is not an object");
+      for (const auto& [k, v] : info.items()) {
+        if (!v.is_string()) throw Error(path + ": metadata value '" + k + "' is not a string");
+        file.metadata[k] = v.get<std::string>();
+      }
+      continue;
+    }
+    const std::string where = path + ": tensor '" + name + "'";
+    try {
+      const std::string dtype = info.at("dtype").get<std::string>();
+      if (dtype != "F32") throw Error(where + " has dtype " + dtype + " (only F32 is supported)");
+      Tensor t;
+      t.shape = info.at("shape").get<std::vector<std::int64_t>>();
+      const auto offsets = info.at("data_offsets").get<std::vector<std::uint64_t>>();
+      if (offsets.size() != 2 || offsets[0] > offsets[1] || offsets[1] > data_len) {
+        throw Error(where + " has data offsets outside the file's " + std::to_string(data_len) +
+                    " data bytes (truncated or corrupt)");
+      }
+      const std::int64_t numel = checked_numel(t.shape, where);
+      if (offsets[1] - offsets[0] != static_cast<std::uint64_t>(numel) * 4) {
+        throw Error(where + " holds " + std::to_string(offsets[1] - offsets[0]) +
+                    " bytes, its shape needs " + std::to_string(numel * 4));
+      }
+      t.data.resize(static_cast<std::size_t>(numel));
+      if (numel > 0) {
+        std::memcpy(t.data.data(), bytes.data() + data_start + offsets[0],
+                    static_cast<std::size_t>(numel) * 4);
+      }
+      file.tensors.emplace(name, std::move(t));
+    } catch (const json::exception& e) {
+      throw Error(where + " has a malformed header entry: " + e.what());
+    }
+  }
+  return file;
+}
+
+void write_safetensors(const std::string& path, const TensorMap& tensors,
+                       const std::map<std::string, std::string>& metadata) {
+  json header = json::object();
+  if (!metadata.empty()) header["__metadata__"] = metadata;
+  std::uint64_t offset = 0;
+  for (const auto& [name, t] : tensors) {
+    const auto bytes = static_cast<std::uint64_t>(t.data.size()) * 4;
+    if (checked_numel(t.shape, name) != static_cast<std::int64_t>(t.data.size())) {
+      throw Error("tensor '" + name + "': shape does not match its data");
+    }
+    header[name] = {
+        {"dtype", "F32"}, {"shape", t.shape}, {"data_offsets", {offset, offset + bytes}}};
+    offset += bytes;
+  }
+  std::string text = header.dump();
+  text.append((8 - text.size() % 8) % 8, ' ');  // align the data to 8 bytes
+  std::string out(8, '\0');
+  for (int i = 0; i < 8; ++i)
+    out[static_cast<std::size_t>(i)] = static_cast<char>((text.size() >> (8 * i)) & 0xFF);
+  out += text;
+  out.reserve(out.size() + offset);
+  for (const auto& [name, t] : tensors) {
+    out.append(reinterpret_cast<const char*>(t.data.data()), t.data.size() * 4);
+  }
+  detail::write_file_atomically(path, out);
+}
+
+}  // namespace featurebooster

@@ -1,0 +1,90 @@
+#include <cstring>
+#include <map>
+
+#include "featurebooster/error.hpp"
+#include "featurebooster/weights.hpp"
+#include "file_io.hpp"
+#include "pickle_state_dict.hpp"
+#include "zip_archive.hpp"
+
+namespace featurebooster {
+namespace {
+
+constexpr std::int64_t kMaxElements = std::int64_t{1} << 32;
+
+std::string data_pkl_entry(const detail::ZipArchive& zip, const std::string& label) {
+  for (const auto& name : zip.names()) {
+    const std::string suffix = "data.pkl";
+    if (name.size() >= suffix.size() &&
+        name.compare(name.size() - suffix.size(), suffix.size(), suffix) == 0 &&
+        (name.size() == suffix.size() || name[name.size() - suffix.size() - 1] == '/')) {
+      return name;
+    }
+  }
+  throw Error(label + ": no data.pkl inside: not a torch.save zip checkpoint");
+}
+
+// Copies the (possibly strided) tensor out of its storage, checking every bound.
+Tensor gather(const detail::PickledTensor& p, const std::vector<float>& storage,
+              const std::string& label) {
+  const std::string where = label + ": tensor '" + p.name + "'";
+  Tensor t;
+  t.shape = p.shape;
+  std::int64_t numel = 1;
+  std::int64_t last = p.offset;
+  for (std::size_t d = 0; d < p.shape.size(); ++d) {
+    if (p.shape[d] < 0 || p.stride[d] < 0) throw Error(where + " has a negative size or stride");
+    if (p.shape[d] != 0 && numel > kMaxElements / std::max<std::int64_t>(p.shape[d], 1)) {
+      throw Error(where + " is impossibly large");
+    }
+    numel *= p.shape[d];
+    if (p.shape[d] > 0) last += (p.shape[d] - 1) * p.stride[d];
+  }
+  if (numel > 0 && (p.offset < 0 || last >= static_cast<std::int64_t>(storage.size()))) {
+    throw Error(where + " reaches past the end of its storage '" + p.storage_key + "'");
+  }
+  t.data.resize(static_cast<std::size_t>(numel));
+  std::vector<std::int64_t> index(p.shape.size(), 0);
+  for (std::int64_t i = 0; i < numel; ++i) {
+    std::int64_t src = p.offset;
+    for (std::size_t d = 0; d < index.size(); ++d) src += index[d] * p.stride[d];
+    t.data[static_cast<std::size_t>(i)] = storage[static_cast<std::size_t>(src)];
+    for (std::size_t d = index.size(); d-- > 0;) {
+      if (++index[d] < p.shape[d]) break;
+      index[d] = 0;
+    }
+  }
+  return t;
+}
+
+}  // namespace
+
+TensorMap read_torch_checkpoint(const std::string& path) {
+  const detail::ZipArchive zip(detail::read_file_bytes(path), path);
+  const std::string pkl = data_pkl_entry(zip, path);
+  const std::string prefix = pkl.substr(0, pkl.size() - std::string("data.pkl").size());
+  const auto tensors = detail::parse_pickled_state_dict(zip.read(pkl), path);
+
+  std::map<std::string, std::vector<float>> storages;
+  TensorMap out;
+  for (const auto& p : tensors) {
+    auto it = storages.find(p.storage_key);
+    if (it == storages.end()) {
+      const std::vector<unsigned char> raw = zip.read(prefix + "data/" + p.storage_key);
+      if (raw.size() % 4 != 0 || static_cast<std::int64_t>(raw.size() / 4) != p.storage_numel) {
+        throw Error(path + ": storage '" + p.storage_key + "' of tensor '" + p.name + "' holds " +
+                    std::to_string(raw.size()) + " bytes, expected " +
+                    std::to_string(p.storage_numel) + " floats");
+      }
+      std::vector<float> values(raw.size() / 4);
+      std::memcpy(values.data(), raw.data(), raw.size());  // little-endian hosts only
+      it = storages.emplace(p.storage_key, std::move(values)).first;
+    }
+    if (!out.emplace(p.name, gather(p, it->second, path)).second) {
+      throw Error(path + ": tensor '" + p.name + "' appears twice");
+    }
+  }
+  return out;
+}
+
+}  // namespace featurebooster

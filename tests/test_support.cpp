@@ -1,0 +1,227 @@
+#include "test_support.hpp"
+
+#include <zlib.h>
+
+#include <array>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <regex>
+#include <sys/wait.h>
+
+#include "featurebooster/error.hpp"
+#include "file_io.hpp"
+#include "zip_archive.hpp"
+
+namespace fbtest {
+
+namespace fs = std::filesystem;
+using featurebooster::Error;
+
+std::string shared_dir() { return FEATUREBOOSTER_SHARED_DIR; }
+
+bool shared_has(const std::string& relative) { return fs::exists(fs::path(shared_dir()) / relative); }
+
+std::string temp_dir(const std::string& name) {
+  const fs::path dir = fs::path(FEATUREBOOSTER_TEST_TMP) / name;
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  return dir.string();
+}
+
+featurebooster::RowMatrixXf NpyArray::as_float() const {
+  if (dtype != "<f4" || shape.size() != 2) throw Error("npy: expected a 2-D <f4 array");
+  featurebooster::RowMatrixXf m(shape[0], shape[1]);
+  std::memcpy(m.data(), raw.data(), raw.size());
+  return m;
+}
+
+featurebooster::RowMatrixXu8 NpyArray::as_uint8() const {
+  if (dtype != "|u1" || shape.size() != 2) throw Error("npy: expected a 2-D |u1 array");
+  featurebooster::RowMatrixXu8 m(shape[0], shape[1]);
+  std::memcpy(m.data(), raw.data(), raw.size());
+  return m;
+}
+
+NpyArray parse_npy(const std::vector<unsigned char>& bytes, const std::string& label) {
+  if (bytes.size() < 10 || std::memcmp(bytes.data(), "\x93NUMPY", 6) != 0) {
+    throw Error(label + ": not an .npy file");
+  }
+  const int major = bytes[6];
+  const std::size_t len_bytes = major == 1 ? 2 : 4;
+  std::size_t header_len = 0;
+  for (std::size_t i = 0; i < len_bytes; ++i) header_len |= std::size_t{bytes[8 + i]} << (8 * i);
+  const std::size_t start = 8 + len_bytes;
+  const std::string header(bytes.begin() + static_cast<std::ptrdiff_t>(start),
+                           bytes.begin() + static_cast<std::ptrdiff_t>(start + header_len));
+  NpyArray a;
+  std::smatch m;
+  if (!std::regex_search(header, m, std::regex("'descr': '([^']+)'"))) throw Error(label + ": no descr");
+  a.dtype = m[1];
+  if (header.find("'fortran_order': False") == std::string::npos) throw Error(label + ": Fortran order");
+  if (!std::regex_search(header, m, std::regex("'shape': \\(([^)]*)\\)"))) throw Error(label + ": no shape");
+  const std::string dims = m[1];
+  std::int64_t count = 1;
+  const std::regex number("[0-9]+");
+  for (std::sregex_iterator it(dims.begin(), dims.end(), number), end; it != end; ++it) {
+    a.shape.push_back(std::stoll(it->str()));
+    count *= a.shape.back();
+  }
+  const std::size_t item = a.dtype == "<f4" ? 4 : a.dtype == "<i8" ? 8 : 1;
+  a.raw.assign(bytes.begin() + static_cast<std::ptrdiff_t>(start + header_len), bytes.end());
+  if (a.raw.size() != static_cast<std::size_t>(count) * item) throw Error(label + ": size mismatch");
+  return a;
+}
+
+NpyArray read_npy(const std::string& path) {
+  return parse_npy(featurebooster::detail::read_file_bytes(path), path);
+}
+
+NpyArray read_npz_array(const std::string& npz_path, const std::string& name) {
+  const featurebooster::detail::ZipArchive zip(featurebooster::detail::read_file_bytes(npz_path),
+                                               npz_path);
+  return parse_npy(zip.read(name + ".npy"), npz_path + ":" + name);
+}
+
+namespace {
+
+void put_le(std::string& s, std::uint64_t v, int width) {
+  for (int i = 0; i < width; ++i) s += static_cast<char>((v >> (8 * i)) & 0xFF);
+}
+
+std::uint32_t crc_of(const std::string& data) {
+  return static_cast<std::uint32_t>(
+      crc32(0L, reinterpret_cast<const Bytef*>(data.data()), static_cast<uInt>(data.size())));
+}
+
+}  // namespace
+
+std::string make_zip(const std::vector<std::pair<std::string, std::string>>& entries) {
+  std::string out;
+  std::string central;
+  for (const auto& [name, data] : entries) {
+    const auto offset = out.size();
+    const std::uint32_t crc = crc_of(data);
+    std::string common;
+    put_le(common, 0, 2);  // flags
+    put_le(common, 0, 2);  // stored
+    put_le(common, 0, 4);  // time, date
+    put_le(common, crc, 4);
+    put_le(common, data.size(), 4);
+    put_le(common, data.size(), 4);
+    put_le(common, name.size(), 2);
+    put_le(common, 0, 2);  // extra
+    put_le(out, 0x04034b50, 4);
+    put_le(out, 20, 2);
+    out += common + name + data;
+    put_le(central, 0x02014b50, 4);
+    put_le(central, 20, 2);
+    put_le(central, 20, 2);
+    central += common;
+    put_le(central, 0, 2);   // comment
+    put_le(central, 0, 2);   // disk
+    put_le(central, 0, 2);   // internal attributes
+    put_le(central, 0, 4);   // external attributes
+    put_le(central, offset, 4);
+    central += name;
+  }
+  const auto cd_offset = out.size();
+  out += central;
+  put_le(out, 0x06054b50, 4);
+  put_le(out, 0, 4);
+  put_le(out, entries.size(), 2);
+  put_le(out, entries.size(), 2);
+  put_le(out, central.size(), 4);
+  put_le(out, cd_offset, 4);
+  put_le(out, 0, 2);
+  return out;
+}
+
+namespace {
+
+void binunicode(std::string& p, const std::string& s) {
+  p += 'X';
+  put_le(p, s.size(), 4);
+  p += s;
+}
+
+void binint(std::string& p, std::int64_t v) {
+  p += 'J';
+  put_le(p, static_cast<std::uint64_t>(v), 4);
+}
+
+}  // namespace
+
+// The same shape of pickle torch.save writes for a state_dict (protocol 2).
+std::string pickle_state_dict(const featurebooster::TensorMap& tensors) {
+  std::string p = "\x80\x02";
+  p += "ccollections\nOrderedDict\n)R(";
+  int key = 0;
+  for (const auto& [name, t] : tensors) {
+    binunicode(p, name);
+    p += "ctorch._utils\n_rebuild_tensor_v2\n((";
+    binunicode(p, "storage");
+    p += "ctorch\nFloatStorage\n";
+    binunicode(p, std::to_string(key++));
+    binunicode(p, "cpu");
+    binint(p, static_cast<std::int64_t>(t.data.size()));
+    p += "tQ";
+    binint(p, 0);
+    p += '(';
+    for (auto d : t.shape) binint(p, d);
+    p += "t(";
+    std::int64_t stride = 1;
+    std::vector<std::int64_t> strides(t.shape.size());
+    for (std::size_t d = t.shape.size(); d-- > 0;) {
+      strides[d] = stride;
+      stride *= t.shape[d];
+    }
+    for (auto s : strides) binint(p, s);
+    p += "t\x89";                        // NEWFALSE: requires_grad
+    p += "ccollections\nOrderedDict\n)R";  // backward hooks
+    p += "tR";
+  }
+  p += "u}b.";
+  return p;
+}
+
+std::string make_torch_checkpoint(const featurebooster::TensorMap& tensors,
+                                  const std::string& pickle_override) {
+  std::vector<std::pair<std::string, std::string>> entries;
+  entries.emplace_back("archive/data.pkl",
+                       pickle_override.empty() ? pickle_state_dict(tensors) : pickle_override);
+  int key = 0;
+  for (const auto& [name, t] : tensors) {
+    entries.emplace_back("archive/data/" + std::to_string(key++),
+                         std::string(reinterpret_cast<const char*>(t.data.data()), t.data.size() * 4));
+  }
+  entries.emplace_back("archive/version", "3\n");
+  return make_zip(entries);
+}
+
+void write_bytes(const std::string& path, const std::string& bytes) {
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+}
+
+std::string read_bytes(const std::string& path) {
+  const auto b = featurebooster::detail::read_file_bytes(path);
+  return std::string(b.begin(), b.end());
+}
+
+CommandResult run_command(const std::string& command) {
+  CommandResult r;
+  FILE* pipe = popen((command + " 2>&1").c_str(), "r");
+  if (pipe == nullptr) return r;
+  std::array<char, 4096> buf{};
+  std::size_t n = 0;
+  while ((n = std::fread(buf.data(), 1, buf.size(), pipe)) > 0) r.output.append(buf.data(), n);
+  const int status = pclose(pipe);
+  r.status = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
+std::string colmap_boost_path() { return COLMAP_BOOST_PATH; }
+
+}  // namespace fbtest
