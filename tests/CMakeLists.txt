@@ -11,7 +11,13 @@ target_compile_definitions(featurebooster_test_support PUBLIC
   COLMAP_BOOST_PATH="$<TARGET_FILE:colmap_boost>")
 
 set(FEATUREBOOSTER_TESTS
-  test_golden)
+  test_booster
+  test_cli
+  test_config
+  test_geometry
+  test_golden
+  test_network
+  test_weights)
 foreach(name IN LISTS FEATUREBOOSTER_TESTS)
   add_executable(${name} ${name}.cpp)
   target_link_libraries(${name} PRIVATE featurebooster_test_support GTest::gtest_main SQLite::SQLite3
@@ -19,3 +25,10 @@ foreach(name IN LISTS FEATUREBOOSTER_TESTS)
   add_dependencies(${name} colmap_boost)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
 endforeach()
+
+# Truncated and mutated weight files must give featurebooster::Error, never a crash. CI runs this
+# label in a separate AddressSanitizer build (FEATUREBOOSTER_SANITIZE=ON).
+add_executable(test_fuzz_loaders test_fuzz_loaders.cpp)
+target_link_libraries(test_fuzz_loaders PRIVATE featurebooster_test_support GTest::gtest_main
+                      featurebooster_warnings)
+gtest_discover_tests(test_fuzz_loaders DISCOVERY_TIMEOUT 60 PROPERTIES LABELS fuzz)
