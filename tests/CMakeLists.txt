@@ -32,3 +32,10 @@ add_executable(test_fuzz_loaders test_fuzz_loaders.cpp)
 target_link_libraries(test_fuzz_loaders PRIVATE featurebooster_test_support GTest::gtest_main
                       featurebooster_warnings)
 gtest_discover_tests(test_fuzz_loaders DISCOVERY_TIMEOUT 60 PROPERTIES LABELS fuzz)
+
+# find_package(featurebooster) from another CMake project, against an installed copy.
+add_test(NAME PackageConfig.FindPackageFromAnotherProject
+  COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR}
+          -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/consumer
+          -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/tmp/consumer
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer_test.cmake)

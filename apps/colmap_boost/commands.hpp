@@ -6,3 +6,4 @@
 void add_convert_command(CLI::App& app);
 void add_models_command(CLI::App& app);
 void add_boost_image_command(CLI::App& app);
+void add_bench_command(CLI::App& app);

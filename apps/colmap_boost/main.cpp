@@ -12,6 +12,7 @@ int main(int argc, char** argv) {
   add_convert_command(app);
   add_models_command(app);
   add_boost_image_command(app);
+  add_bench_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

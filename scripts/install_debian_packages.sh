@@ -1,0 +1,12 @@
+#!/usr/bin/env bash
+# Installs every Debian package the build, the tests and CI need (Debian 12). Run as root.
+set -euo pipefail
+packages=(
+  cmake g++ make pkg-config
+  libeigen3-dev libopencv-dev nlohmann-json3-dev libcli11-dev zlib1g-dev
+  libsqlite3-dev libgtest-dev
+  clang-format clang-tidy
+)
+export DEBIAN_FRONTEND=noninteractive
+apt-get update -qq
+apt-get install -y -qq --no-install-recommends "${packages[@]}"

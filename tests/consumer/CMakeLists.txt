@@ -1,0 +1,7 @@
+# A separate project using the installed library, as a SLAM system would.
+cmake_minimum_required(VERSION 3.16)
+project(featurebooster_consumer LANGUAGES CXX)
+set(CMAKE_CXX_STANDARD 17)
+find_package(featurebooster REQUIRED)
+add_executable(consumer main.cpp)
+target_link_libraries(consumer PRIVATE featurebooster::featurebooster)
