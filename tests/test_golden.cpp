@@ -111,12 +111,13 @@ ColmapImage read_colmap_image(const std::string& db_path, int image_id) {
     row(stmt);
     sqlite3_finalize(stmt);
   };
-  query("SELECT c.width, c.height FROM images i JOIN cameras c ON i.camera_id = c.camera_id "
-        "WHERE i.image_id = ?",
-        [&](sqlite3_stmt* s) {
-          image.width = sqlite3_column_int(s, 0);
-          image.height = sqlite3_column_int(s, 1);
-        });
+  query(
+      "SELECT c.width, c.height FROM images i JOIN cameras c ON i.camera_id = c.camera_id "
+      "WHERE i.image_id = ?",
+      [&](sqlite3_stmt* s) {
+        image.width = sqlite3_column_int(s, 0);
+        image.height = sqlite3_column_int(s, 1);
+      });
   query("SELECT rows, cols, data FROM keypoints WHERE image_id = ?", [&](sqlite3_stmt* s) {
     image.keypoints.resize(sqlite3_column_int(s, 0), sqlite3_column_int(s, 1));
     std::memcpy(image.keypoints.data(), sqlite3_column_blob(s, 2),

@@ -1,5 +1,6 @@
 #include "test_support.hpp"
 
+#include <sys/wait.h>
 #include <zlib.h>
 
 #include <array>
@@ -8,7 +9,6 @@
 #include <filesystem>
 #include <fstream>
 #include <regex>
-#include <sys/wait.h>
 
 #include "featurebooster/error.hpp"
 #include "file_io.hpp"
@@ -21,7 +21,9 @@ using featurebooster::Error;
 
 std::string shared_dir() { return FEATUREBOOSTER_SHARED_DIR; }
 
-bool shared_has(const std::string& relative) { return fs::exists(fs::path(shared_dir()) / relative); }
+bool shared_has(const std::string& relative) {
+  return fs::exists(fs::path(shared_dir()) / relative);
+}
 
 std::string temp_dir(const std::string& name) {
   const fs::path dir = fs::path(FEATUREBOOSTER_TEST_TMP) / name;
@@ -57,10 +59,13 @@ NpyArray parse_npy(const std::vector<unsigned char>& bytes, const std::string& l
                            bytes.begin() + static_cast<std::ptrdiff_t>(start + header_len));
   NpyArray a;
   std::smatch m;
-  if (!std::regex_search(header, m, std::regex("'descr': '([^']+)'"))) throw Error(label + ": no descr");
+  if (!std::regex_search(header, m, std::regex("'descr': '([^']+)'")))
+    throw Error(label + ": no descr");
   a.dtype = m[1];
-  if (header.find("'fortran_order': False") == std::string::npos) throw Error(label + ": Fortran order");
-  if (!std::regex_search(header, m, std::regex("'shape': \\(([^)]*)\\)"))) throw Error(label + ": no shape");
+  if (header.find("'fortran_order': False") == std::string::npos)
+    throw Error(label + ": Fortran order");
+  if (!std::regex_search(header, m, std::regex("'shape': \\(([^)]*)\\)")))
+    throw Error(label + ": no shape");
   const std::string dims = m[1];
   std::int64_t count = 1;
   const std::regex number("[0-9]+");
@@ -70,7 +75,8 @@ NpyArray parse_npy(const std::vector<unsigned char>& bytes, const std::string& l
   }
   const std::size_t item = a.dtype == "<f4" ? 4 : a.dtype == "<i8" ? 8 : 1;
   a.raw.assign(bytes.begin() + static_cast<std::ptrdiff_t>(start + header_len), bytes.end());
-  if (a.raw.size() != static_cast<std::size_t>(count) * item) throw Error(label + ": size mismatch");
+  if (a.raw.size() != static_cast<std::size_t>(count) * item)
+    throw Error(label + ": size mismatch");
   return a;
 }
 
@@ -119,10 +125,10 @@ std::string make_zip(const std::vector<std::pair<std::string, std::string>>& ent
     put_le(central, 20, 2);
     put_le(central, 20, 2);
     central += common;
-    put_le(central, 0, 2);   // comment
-    put_le(central, 0, 2);   // disk
-    put_le(central, 0, 2);   // internal attributes
-    put_le(central, 0, 4);   // external attributes
+    put_le(central, 0, 2);  // comment
+    put_le(central, 0, 2);  // disk
+    put_le(central, 0, 2);  // internal attributes
+    put_le(central, 0, 4);  // external attributes
     put_le(central, offset, 4);
     central += name;
   }
@@ -178,7 +184,7 @@ std::string pickle_state_dict(const featurebooster::TensorMap& tensors) {
       stride *= t.shape[d];
     }
     for (auto s : strides) binint(p, s);
-    p += "t\x89";                        // NEWFALSE: requires_grad
+    p += "t\x89";                          // NEWFALSE: requires_grad
     p += "ccollections\nOrderedDict\n)R";  // backward hooks
     p += "tR";
   }
@@ -193,8 +199,9 @@ std::string make_torch_checkpoint(const featurebooster::TensorMap& tensors,
                        pickle_override.empty() ? pickle_state_dict(tensors) : pickle_override);
   int key = 0;
   for (const auto& [name, t] : tensors) {
-    entries.emplace_back("archive/data/" + std::to_string(key++),
-                         std::string(reinterpret_cast<const char*>(t.data.data()), t.data.size() * 4));
+    entries.emplace_back(
+        "archive/data/" + std::to_string(key++),
+        std::string(reinterpret_cast<const char*>(t.data.data()), t.data.size() * 4));
   }
   entries.emplace_back("archive/version", "3\n");
   return make_zip(entries);

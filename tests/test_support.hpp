@@ -1,10 +1,10 @@
 #pragma once
 
+#include <gtest/gtest.h>
+
 #include <cstdint>
 #include <string>
 #include <vector>
-
-#include <gtest/gtest.h>
 
 #include "featurebooster/types.hpp"
 #include "featurebooster/weights.hpp"
@@ -14,11 +14,11 @@ namespace fbtest {
 // ../shared beside the project root (data, the authors' checkpoints, golden outputs).
 std::string shared_dir();
 // Skips the calling test with a clear reason when ../shared (or `relative` in it) is absent.
-#define FB_REQUIRE_SHARED(relative)                                                   \
-  do {                                                                                \
-    if (!fbtest::shared_has(relative)) {                                              \
+#define FB_REQUIRE_SHARED(relative)                                                            \
+  do {                                                                                         \
+    if (!fbtest::shared_has(relative)) {                                                       \
       GTEST_SKIP() << "../shared/" << (relative) << " is absent: reference data test skipped"; \
-    }                                                                                 \
+    }                                                                                          \
   } while (0)
 bool shared_has(const std::string& relative);
 
