@@ -28,7 +28,7 @@ void normalize_xy(RowMatrixXf& geometry, int image_width, int image_height) {
   geometry.col(1) = (geometry.col(1).array() - h / 2.0F) / scale;
 }
 
-RowMatrixXf geometry_from_colmap(const RowMatrixXf& keypoints, int image_width, int image_height) {
+RowMatrixXf colmap_keypoints_to_four_columns(const RowMatrixXf& keypoints) {
   const Eigen::Index n = keypoints.rows();
   RowMatrixXf g(n, 4);
   switch (keypoints.cols()) {
@@ -55,6 +55,11 @@ RowMatrixXf geometry_from_colmap(const RowMatrixXf& keypoints, int image_width, 
       throw Error("COLMAP keypoints must have 2, 4 or 6 columns, got " +
                   std::to_string(keypoints.cols()));
   }
+  return g;
+}
+
+RowMatrixXf geometry_from_colmap(const RowMatrixXf& keypoints, int image_width, int image_height) {
+  RowMatrixXf g = colmap_keypoints_to_four_columns(keypoints);
   normalize_xy(g, image_width, image_height);
   return g;
 }

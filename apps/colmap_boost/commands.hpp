@@ -1,9 +1,23 @@
 #pragma once
 
 #include <CLI/CLI.hpp>
+#include <featurebooster/colmap_steps.hpp>
 
 // Each verb registers its options and its callback on the top-level app.
 void add_convert_command(CLI::App& app);
 void add_models_command(CLI::App& app);
 void add_boost_image_command(CLI::App& app);
 void add_bench_command(CLI::App& app);
+void add_boost_restore_commands(CLI::App& app);
+void add_match_command(CLI::App& app);
+void add_export_import_commands(CLI::App& app);
+void add_pipeline_command(CLI::App& app);
+
+// Matching plus optional COLMAP verification, shared by `match` and `pipeline`.
+struct MatchStepResult {
+  featurebooster::MatchDatabaseSummary summary;
+  std::int64_t num_inlier_pairs = 0;
+  std::int64_t num_inlier_matches = 0;
+};
+MatchStepResult run_match_step(const featurebooster::MatchDatabaseOptions& options, bool verify,
+                               const std::string& log_path);

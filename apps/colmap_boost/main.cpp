@@ -13,6 +13,10 @@ int main(int argc, char** argv) {
   add_models_command(app);
   add_boost_image_command(app);
   add_bench_command(app);
+  add_boost_restore_commands(app);
+  add_match_command(app);
+  add_export_import_commands(app);
+  add_pipeline_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

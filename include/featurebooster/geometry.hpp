@@ -17,6 +17,9 @@ namespace featurebooster {
 // (x - w/2) / (0.7 max(w, h)), likewise for y.
 void normalize_xy(RowMatrixXf& geometry, int image_width, int image_height);
 
+// COLMAP keypoint rows of 2, 4 or 6 columns -> N x 4 (x, y, scale, orientation), in pixels.
+RowMatrixXf colmap_keypoints_to_four_columns(const RowMatrixXf& keypoints);
+
 // COLMAP keypoint rows of 2 (x, y), 4 (x, y, scale, orientation) or 6 (x, y, a11, a12, a21,
 // a22) columns -> N x 4 (normalised x, y, scale, orientation). Two columns give scale 1, angle 0.
 RowMatrixXf geometry_from_colmap(const RowMatrixXf& keypoints, int image_width, int image_height);

@@ -1,0 +1,55 @@
+#include <featurebooster/featurebooster.hpp>
+#include <iostream>
+
+#include "cli_progress.hpp"
+#include "commands.hpp"
+
+namespace {
+
+namespace fb = featurebooster;
+
+void add_database_option(CLI::App* cmd, std::string& path) {
+  cmd->add_option("--database_path", path, "COLMAP database")->required()->check(CLI::ExistingFile);
+}
+
+void add_boost(CLI::App& app) {
+  auto o = std::make_shared<fb::BoostDatabaseOptions>();
+  CLI::App* cmd = app.add_subcommand(
+      "boost", "Boost the SIFT descriptors of a COLMAP database (one transaction; originals kept)");
+  add_database_option(cmd, o->database_path);
+  cmd->add_option("--model", o->model,
+                  "Registry name, .safetensors, authors' .pth or JSON configuration")
+      ->required();
+  cmd->add_option("--model_config", o->model_config,
+                  "Registry name or JSON configuration for a .pth not named after one");
+  cmd->add_option("--output_database_path", o->output_database_path,
+                  "Write the boosted database here and leave the input untouched");
+  cmd->add_option("--num_threads", o->num_threads, "Threads (0: one per core)")
+      ->capture_default_str();
+  cmd->callback([o] {
+    o->progress = progress_printer("boost", "images");
+    const fb::BoostDatabaseSummary s = fb::boost_database(*o);
+    std::cout << "boosted " << s.num_images << " images, " << s.num_keypoints << " keypoints with "
+              << s.state.model << " (" << s.state.kind << ", " << s.state.width << ") in "
+              << s.seconds << " s -> "
+              << (o->output_database_path.empty() ? o->database_path : o->output_database_path)
+              << '\n';
+  });
+}
+
+void add_restore(CLI::App& app) {
+  auto path = std::make_shared<std::string>();
+  CLI::App* cmd = app.add_subcommand("restore", "Put a boosted database's original SIFT back");
+  add_database_option(cmd, *path);
+  cmd->callback([path] {
+    std::cout << "restored the original descriptors of " << fb::restore_database(*path)
+              << " images\n";
+  });
+}
+
+}  // namespace
+
+void add_boost_restore_commands(CLI::App& app) {
+  add_boost(app);
+  add_restore(app);
+}

@@ -1,0 +1,196 @@
+#include <featurebooster/colmap_database.hpp>
+#include <featurebooster/featurebooster.hpp>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <iostream>
+#include <regex>
+
+#include "cli_progress.hpp"
+#include "colmap_runner.hpp"
+#include "commands.hpp"
+
+namespace {
+
+namespace fb = featurebooster;
+namespace fs = std::filesystem;
+
+struct PipelineOptions {
+  std::string image_path;
+  std::string workspace_path;
+  std::string model;
+  std::string model_config;
+  std::string database_path;  // start from this database instead of extracting
+  std::string output_path;    // statistics JSON (default: WORKSPACE/stats.json)
+  std::string match_type = "exhaustive";
+  std::string match_list_path;
+  std::string feature_extractor_args;
+  std::string mapper_args;
+  int num_threads = 0;
+  int overwrite = 0;
+};
+
+// model_analyzer's report, under the ETH benchmark's names.
+nlohmann::json parse_model_analyzer(const std::string& text) {
+  const std::pair<const char*, const char*> fields[] = {
+      {"num_reg_images", "Registered images:\\s*([0-9.]+)"},
+      {"num_sparse_points", "Points:\\s*([0-9.]+)"},
+      {"num_observations", "Observations:\\s*([0-9.]+)"},
+      {"mean_track_length", "Mean track length:\\s*([0-9.]+)"},
+      {"num_observations_per_image", "Mean observations per image:\\s*([0-9.]+)"},
+      {"mean_reproj_error", "Mean reprojection error:\\s*([0-9.]+)"}};
+  nlohmann::json j;
+  for (const auto& [key, pattern] : fields) {
+    std::smatch m;
+    if (!std::regex_search(text, m, std::regex(pattern))) {
+      throw fb::Error(std::string("cannot find '") + key + "' in colmap model_analyzer's output");
+    }
+    j[key] = std::stod(m[1]);
+  }
+  for (const char* key : {"num_reg_images", "num_sparse_points", "num_observations"}) {
+    j[key] = static_cast<std::int64_t>(j[key].get<double>());
+  }
+  return j;
+}
+
+void print_row(const std::string& method, const nlohmann::json& s) {
+  std::cout << std::left << std::setw(16) << "method" << std::right << std::setw(8) << "images"
+            << std::setw(8) << "reg" << std::setw(10) << "points" << std::setw(12) << "obs"
+            << std::setw(8) << "track" << std::setw(10) << "reproj" << std::setw(12) << "inl.pairs"
+            << std::setw(14) << "inl.matches" << '\n';
+  std::cout << std::left << std::setw(16) << method << std::right << std::setw(8)
+            << s["num_images"].get<std::int64_t>() << std::setw(8)
+            << s["num_reg_images"].get<std::int64_t>() << std::setw(10)
+            << s["num_sparse_points"].get<std::int64_t>() << std::setw(12)
+            << s["num_observations"].get<std::int64_t>() << std::setw(8) << std::fixed
+            << std::setprecision(2) << s["mean_track_length"].get<double>() << std::setw(10)
+            << std::setprecision(3) << s["mean_reproj_error"].get<double>() << std::setw(12)
+            << s["num_inlier_pairs"].get<std::int64_t>() << std::setw(14)
+            << s["num_inlier_matches"].get<std::int64_t>() << '\n';
+}
+
+void run_pipeline(const PipelineOptions& o) {
+  const fs::path w = o.workspace_path;
+  const std::string db = (w / "database.db").string();
+  const fs::path sparse = w / "sparse";
+  if (fs::exists(db) || fs::exists(sparse)) {
+    if (o.overwrite == 0) {
+      throw fb::Error("workspace '" + o.workspace_path +
+                      "' already holds a database or sparse models; pass --overwrite 1");
+    }
+    fs::remove(db);
+    fs::remove_all(sparse);
+  }
+  fs::create_directories(sparse);
+  const ColmapRun colmap = colmap_run_logging_to((w / "colmap.log").string());
+  const std::string threads = std::to_string(o.num_threads > 0 ? o.num_threads : -1);
+  const bool raw = o.model == "sift" || o.model == "rootsift";
+  // Fail on a bad model before minutes of extraction; name rows by the configuration.
+  const std::string method =
+      raw ? o.model : fb::Booster::load(o.model, o.model_config).config().name;
+
+  if (!o.database_path.empty()) {
+    fb::copy_database(o.database_path, db);
+    std::cerr << "pipeline: using features of " << o.database_path << '\n';
+  } else {
+    std::cerr << "pipeline: colmap feature_extractor\n";
+    std::vector<std::string> args = {"--database_path",
+                                     db,
+                                     "--image_path",
+                                     o.image_path,
+                                     "--SiftExtraction.use_gpu",
+                                     "0",
+                                     "--SiftExtraction.num_threads",
+                                     threads};
+    for (const auto& a : split_args(o.feature_extractor_args)) args.push_back(a);
+    run_colmap(colmap, "feature_extractor", args);
+  }
+  if (!raw) {
+    fb::BoostDatabaseOptions b;
+    b.database_path = db;
+    b.model = o.model;
+    b.model_config = o.model_config;
+    b.num_threads = o.num_threads;
+    b.progress = progress_printer("boost", "images");
+    const auto s = fb::boost_database(b);
+    std::cout << "boosted " << s.num_images << " images with " << s.state.model << " in "
+              << s.seconds << " s\n";
+  }
+  fb::MatchDatabaseOptions m;
+  m.database_path = db;
+  m.match_type = o.match_type;
+  m.match_list_path = o.match_list_path;
+  m.raw_feature = raw ? o.model : "sift";
+  m.num_threads = o.num_threads;
+  m.progress = progress_printer("match", "pairs");
+  const MatchStepResult matched = run_match_step(m, true, colmap.log_path);
+
+  std::cerr << "pipeline: colmap mapper\n";
+  std::vector<std::string> args = {"--database_path",      db,
+                                   "--image_path",         o.image_path,
+                                   "--output_path",        sparse.string(),
+                                   "--Mapper.num_threads", threads};
+  for (const auto& a : split_args(o.mapper_args)) args.push_back(a);
+  run_colmap(colmap, "mapper", args);
+
+  nlohmann::json best;
+  for (const auto& entry : fs::directory_iterator(sparse)) {
+    if (!entry.is_directory()) continue;
+    const nlohmann::json s = parse_model_analyzer(
+        run_colmap(colmap, "model_analyzer", {"--path", entry.path().string()}));
+    if (best.is_null() || s["num_reg_images"] > best["num_reg_images"]) best = s;
+  }
+  if (best.is_null())
+    throw fb::Error("colmap mapper reconstructed no model; see " + colmap.log_path);
+  const fb::ColmapDatabase database(db, fb::ColmapDatabase::Mode::kReadOnly);
+  best["num_images"] = static_cast<std::int64_t>(database.images().size());
+  best["num_inlier_pairs"] = matched.num_inlier_pairs;
+  best["num_inlier_matches"] = matched.num_inlier_matches;
+  best["method"] = method;
+
+  const std::string stats = o.output_path.empty() ? (w / "stats.json").string() : o.output_path;
+  {
+    std::ofstream out(stats + ".tmp");
+    out << best.dump(2) << '\n';
+    if (!out) throw fb::Error("cannot write '" + stats + "'");
+  }
+  fs::rename(stats + ".tmp", stats);
+  print_row(method, best);
+  std::cout << "statistics: " << stats << '\n';
+}
+
+}  // namespace
+
+void add_pipeline_command(CLI::App& app) {
+  auto o = std::make_shared<PipelineOptions>();
+  CLI::App* cmd = app.add_subcommand(
+      "pipeline",
+      "COLMAP SIFT extraction, boosting, matching, verification, mapper and model statistics");
+  cmd->add_option("--image_path", o->image_path, "Folder of images")
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  cmd->add_option("--workspace_path", o->workspace_path,
+                  "Folder for database.db, sparse/, colmap.log, stats.json")
+      ->required();
+  cmd->add_option("--model", o->model,
+                  "sift, rootsift, a registry name, .safetensors, .pth or JSON configuration")
+      ->required();
+  cmd->add_option("--model_config", o->model_config, "Configuration for a .pth");
+  cmd->add_option("--database_path", o->database_path,
+                  "Start from this database's features (copied) instead of extracting");
+  cmd->add_option("--output_path", o->output_path,
+                  "Statistics JSON (default WORKSPACE/stats.json)");
+  cmd->add_option("--match_type", o->match_type, "exhaustive or pairs")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"exhaustive", "pairs"}));
+  cmd->add_option("--match_list_path", o->match_list_path, "For --match_type pairs");
+  cmd->add_option(
+      "--feature_extractor_args", o->feature_extractor_args,
+      "Options passed to colmap feature_extractor, e.g. \"--ImageReader.single_camera 1\"");
+  cmd->add_option("--mapper_args", o->mapper_args, "Options passed to colmap mapper");
+  cmd->add_option("--num_threads", o->num_threads, "Threads (0: one per core)")
+      ->capture_default_str();
+  cmd->add_option("--overwrite", o->overwrite, "Replace an earlier run in the workspace (0 or 1)")
+      ->capture_default_str();
+  cmd->callback([o] { run_pipeline(*o); });
+}

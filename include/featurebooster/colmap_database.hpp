@@ -1,0 +1,103 @@
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "featurebooster/matcher.hpp"
+#include "featurebooster/types.hpp"
+
+struct sqlite3;
+
+namespace featurebooster {
+
+using image_t = std::int64_t;
+
+// COLMAP's pair id: 2147483647 * min(id1, id2) + max(id1, id2).
+std::int64_t pair_id(image_t id1, image_t id2);
+std::pair<image_t, image_t> image_ids_of_pair(std::int64_t pair_id);
+
+struct ColmapImage {
+  image_t image_id = 0;
+  std::string name;
+  std::int64_t camera_id = 0;
+  int width = 0;
+  int height = 0;
+};
+
+// A descriptors row blob as COLMAP stores it: rows x cols bytes.
+struct DescriptorBlob {
+  std::int64_t rows = 0;
+  std::int64_t cols = 0;
+  std::vector<unsigned char> data;
+};
+
+// What the descriptors table holds, recorded in our table featurebooster_state.
+struct DescriptorState {
+  std::string kind = "sift_uint8";  // "sift_uint8" (COLMAP's own), "float32" or "binary"
+  std::string model;                // the booster's name, empty for raw SIFT
+  int width = 128;                  // floats per descriptor, or bits
+};
+
+// A small typed layer over a COLMAP SQLite database. Works on COLMAP 3.8's schema and newer
+// ones: only the tables and columns it needs are touched, nothing is recreated.
+class ColmapDatabase {
+ public:
+  enum class Mode { kReadOnly, kReadWrite };
+  ColmapDatabase(const std::string& path, Mode mode);
+  ~ColmapDatabase();
+  ColmapDatabase(const ColmapDatabase&) = delete;
+  ColmapDatabase& operator=(const ColmapDatabase&) = delete;
+
+  const std::string& path() const { return path_; }
+  std::vector<ColmapImage> images() const;
+  RowMatrixXf keypoints(image_t image_id) const;  // N x 2, 4 or 6 float32 columns
+  void write_keypoints(image_t image_id, const RowMatrixXf& keypoints);
+  DescriptorBlob descriptors(image_t image_id) const;
+  void write_descriptors(image_t image_id, const DescriptorBlob& blob);
+
+  DescriptorState descriptor_state() const;
+  bool is_boosted() const;
+  // Marks the database as boosted; the original descriptors go to our own table.
+  void save_original_descriptors(image_t image_id, const DescriptorBlob& blob);
+  void set_descriptor_state(const DescriptorState& state);
+  // Puts the original descriptors back and removes the project's tables.
+  std::size_t restore_original_descriptors();
+
+  // Matches (uint32 index pairs) for id1 < id2 or id1 > id2; stored as COLMAP does.
+  void write_matches(image_t id1, image_t id2, const MatchList& matches);
+  MatchList read_matches(image_t id1, image_t id2) const;
+  void delete_matches_and_geometries(image_t id1, image_t id2);
+  std::int64_t num_matched_pairs() const;
+  // Pairs with verified inliers and their total number of inlier matches.
+  std::pair<std::int64_t, std::int64_t> inlier_statistics() const;
+
+  // BEGIN IMMEDIATE ... COMMIT; rolls back when destroyed uncommitted (errors, exceptions).
+  class Transaction {
+   public:
+    explicit Transaction(ColmapDatabase& db);
+    ~Transaction();
+    Transaction(const Transaction&) = delete;
+    Transaction& operator=(const Transaction&) = delete;
+    void commit();
+
+   private:
+    ColmapDatabase& db_;
+    bool done_ = false;
+  };
+
+  void exec(const std::string& sql);
+  sqlite3* handle() const { return db_; }
+
+ private:
+  std::string path_;
+  sqlite3* db_ = nullptr;
+};
+
+// Copies a database with SQLite's online backup (a consistent snapshot).
+void copy_database(const std::string& from, const std::string& to);
+
+}  // namespace featurebooster
