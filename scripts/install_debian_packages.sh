@@ -5,6 +5,7 @@ packages=(
   cmake g++ make pkg-config
   libeigen3-dev libopencv-dev nlohmann-json3-dev libcli11-dev zlib1g-dev
   libsqlite3-dev libgtest-dev
+  colmap
   clang-format clang-tidy
 )
 export DEBIAN_FRONTEND=noninteractive

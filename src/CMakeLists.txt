@@ -5,10 +5,14 @@ set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS registry.json)
 
 add_library(featurebooster
   booster.cpp
+  colmap_database.cpp
+  colmap_steps.cpp
   config.cpp
+  eth_features.cpp
   feature_files.cpp
   file_io.cpp
   geometry.cpp
+  matcher.cpp
   model_loading.cpp
   network.cpp
   pickle_state_dict.cpp
@@ -23,7 +27,7 @@ target_include_directories(featurebooster
   PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}")
 target_link_libraries(featurebooster
   PUBLIC Eigen3::Eigen opencv_core opencv_features2d nlohmann_json::nlohmann_json
-  PRIVATE ZLIB::ZLIB $<BUILD_INTERFACE:featurebooster_warnings>)
+  PRIVATE ZLIB::ZLIB SQLite::SQLite3 $<BUILD_INTERFACE:featurebooster_warnings>)
 target_compile_definitions(featurebooster PRIVATE
   FEATUREBOOSTER_MODEL_DIR="${FEATUREBOOSTER_MODEL_DIR}"
   FEATUREBOOSTER_SOURCE_MODEL_DIR="${PROJECT_SOURCE_DIR}/models")

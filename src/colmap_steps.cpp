@@ -233,8 +233,13 @@ MatchDatabaseSummary match_database(const MatchDatabaseOptions& o) {
     }
   }
   summary.options = default_match_options(state, o.raw_feature);
-  if (o.max_ratio) summary.options.max_ratio = *o.max_ratio;
-  if (o.max_distance) summary.options.max_distance = *o.max_distance;
+  // A ratio of 1 or more, or a negative distance, switches that test off.
+  if (o.max_ratio) {
+    summary.options.max_ratio = *o.max_ratio >= 1.0 ? std::nullopt : o.max_ratio;
+  }
+  if (o.max_distance) {
+    summary.options.max_distance = *o.max_distance < 0.0 ? std::nullopt : o.max_distance;
+  }
   summary.options.cross_check = o.cross_check;
   summary.binary = state.kind == "binary";
 

@@ -1,21 +1,25 @@
 find_package(GTest REQUIRED)
 find_package(SQLite3 REQUIRED)
 
-add_library(featurebooster_test_support STATIC test_support.cpp)
+add_library(featurebooster_test_support STATIC test_support.cpp colmap_fixture.cpp)
 target_include_directories(featurebooster_test_support PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}"
                            "${PROJECT_SOURCE_DIR}/src")
-target_link_libraries(featurebooster_test_support PUBLIC featurebooster GTest::gtest ZLIB::ZLIB)
+target_link_libraries(featurebooster_test_support PUBLIC featurebooster GTest::gtest ZLIB::ZLIB
+                      opencv_imgcodecs opencv_imgproc)
 target_compile_definitions(featurebooster_test_support PUBLIC
   FEATUREBOOSTER_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared"
   FEATUREBOOSTER_TEST_TMP="${CMAKE_CURRENT_BINARY_DIR}/tmp"
+  FEATUREBOOSTER_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   COLMAP_BOOST_PATH="$<TARGET_FILE:colmap_boost>")
 
 set(FEATUREBOOSTER_TESTS
   test_booster
   test_cli
+  test_colmap
   test_config
   test_geometry
   test_golden
+  test_matcher
   test_network
   test_weights)
 foreach(name IN LISTS FEATUREBOOSTER_TESTS)

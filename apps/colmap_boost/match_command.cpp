@@ -58,9 +58,10 @@ void add_match_command(CLI::App& app) {
   cmd->add_option("--match_list_path", o->match_list_path,
                   "For --match_type pairs: lines of 'NAME1 NAME2'");
   cmd->add_option("--max_ratio", *ratio,
-                  "Lowe's ratio test (default: the model's, from the registry)");
-  cmd->add_option("--max_distance", *distance,
-                  "Distance test: Hamming bits or L2 (default: the model's, from the registry)");
+                  "Lowe's ratio test (default: the model's, from the registry; 1 switches it off)");
+  cmd->add_option(
+      "--max_distance", *distance,
+      "Distance test: Hamming bits or L2 (default: the model's; negative switches it off)");
   cmd->add_option("--cross_check", *cross_check, "Keep mutual nearest neighbours only (0 or 1)")
       ->capture_default_str();
   cmd->add_option("--verify", *verify, "Run COLMAP's geometric verification (0 or 1)")

@@ -55,8 +55,8 @@ struct MatchDatabaseOptions {
   std::string database_path;
   std::string match_type = "exhaustive";  // or "pairs"
   std::string match_list_path;            // "pairs": lines "NAME1 NAME2"
-  std::optional<double> max_ratio;        // unset: the registry default
-  std::optional<double> max_distance;
+  std::optional<double> max_ratio;        // unset: the registry default; >= 1: no ratio test
+  std::optional<double> max_distance;     // unset: the registry default; < 0: no distance test
   bool cross_check = true;
   std::string raw_feature = "sift";  // for databases that hold COLMAP's own SIFT
   int num_threads = 0;

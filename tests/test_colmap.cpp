@@ -1,0 +1,373 @@
+// colmap_boost inside a real COLMAP workflow: databases written by the real colmap binary.
+#include <sqlite3.h>
+
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+
+#include "colmap_fixture.hpp"
+#include "featurebooster/colmap_steps.hpp"
+#include "featurebooster/eth_features.hpp"
+#include "featurebooster/featurebooster.hpp"
+
+namespace fb = featurebooster;
+namespace fs = std::filesystem;
+
+namespace {
+
+bool same_blob(const fb::DescriptorBlob& a, const fb::DescriptorBlob& b) {
+  return a.rows == b.rows && a.cols == b.cols && a.data == b.data;
+}
+
+fbtest::CommandResult colmap_boost(const std::string& args) {
+  return fbtest::run_command(fbtest::colmap_boost_path() + " " + args);
+}
+
+fbtest::CommandResult colmap(const std::string& args) {
+  return fbtest::run_command("QT_QPA_PLATFORM=offscreen colmap " + args);
+}
+
+fb::RowMatrixXu8 as_u8(const fb::DescriptorBlob& b) {
+  return Eigen::Map<const fb::RowMatrixXu8>(b.data.data(), b.rows, b.cols);
+}
+
+std::int64_t count_rows(const std::string& db, const std::string& sql) {
+  sqlite3* h = nullptr;
+  sqlite3_open_v2(db.c_str(), &h, SQLITE_OPEN_READONLY, nullptr);
+  sqlite3_stmt* s = nullptr;
+  sqlite3_prepare_v2(h, sql.c_str(), -1, &s, nullptr);
+  const std::int64_t n = sqlite3_step(s) == SQLITE_ROW ? sqlite3_column_int64(s, 0) : -1;
+  sqlite3_finalize(s);
+  sqlite3_close(h);
+  return n;
+}
+
+// The boosted blobs must be exactly what the library gives for the same inputs.
+void expect_boosted_like_direct_call(const std::string& db_path,
+                                     const std::map<fb::image_t, fb::DescriptorBlob>& original,
+                                     const fb::Booster& booster) {
+  const fb::ColmapDatabase db(db_path, fb::ColmapDatabase::Mode::kReadOnly);
+  for (const auto& im : db.images()) {
+    SCOPED_TRACE(im.name);
+    const fb::RowMatrixXf g =
+        fb::geometry_from_colmap(db.keypoints(im.image_id), im.width, im.height);
+    const fb::RowMatrixXf d = fb::sift_from_uint8(as_u8(original.at(im.image_id)));
+    const fb::DescriptorBlob got = db.descriptors(im.image_id);
+    if (booster.config().binary) {
+      const fb::RowMatrixXu8 want = booster.boost_binary(g, d);
+      ASSERT_EQ(got.cols, 32);
+      EXPECT_EQ(0, std::memcmp(got.data.data(), want.data(), got.data.size()));
+    } else {
+      const fb::RowMatrixXf want = booster.boost(g, d);
+      ASSERT_EQ(got.cols, want.cols() * 4);
+      EXPECT_EQ(0, std::memcmp(got.data.data(), want.data(), got.data.size()));
+    }
+  }
+}
+
+class Colmap : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    if (!fbtest::colmap_available()) GTEST_SKIP() << "colmap is not installed here";
+    dir_ = fbtest::temp_dir(::testing::UnitTest::GetInstance()->current_test_info()->name());
+    db_ = fbtest::fresh_sift_database(dir_ + "/database.db");
+    original_ = fbtest::all_descriptors(db_);
+  }
+  std::string dir_;
+  std::string db_;
+  std::map<fb::image_t, fb::DescriptorBlob> original_;
+};
+
+}  // namespace
+
+TEST_F(Colmap, BoostWritesWhatTheLibraryComputesAndRestoreBringsBackTheBytes) {
+  for (const std::string& base : {std::string("SIFT+Boost-F"), std::string("SIFT+Boost-B")}) {
+    SCOPED_TRACE(base);
+    const std::string model = fbtest::self_made_sift_model(dir_, base);
+    const auto r = colmap_boost("boost --database_path " + db_ + " --model " + model);
+    ASSERT_EQ(r.status, 0) << r.output;
+    EXPECT_NE(r.output.find("boost: 4 / 4 images"), std::string::npos) << r.output;  // progress
+    expect_boosted_like_direct_call(db_, original_, fb::Booster::load(model));
+    const fb::ColmapDatabase db(db_, fb::ColmapDatabase::Mode::kReadOnly);
+    EXPECT_EQ(db.descriptor_state().kind, base == "SIFT+Boost-F" ? "float32" : "binary");
+    EXPECT_EQ(db.descriptor_state().model, base);
+
+    const auto again = colmap_boost("boost --database_path " + db_ + " --model " + model);
+    EXPECT_NE(again.status, 0);
+    EXPECT_NE(again.output.find("already boosted"), std::string::npos) << again.output;
+
+    ASSERT_EQ(colmap_boost("restore --database_path " + db_).status, 0);
+    const auto restored = fbtest::all_descriptors(db_);
+    for (const auto& [id, blob] : original_) EXPECT_TRUE(same_blob(restored.at(id), blob)) << id;
+    EXPECT_EQ(
+        count_rows(db_, "SELECT COUNT(*) FROM sqlite_master WHERE name LIKE 'featurebooster%'"), 0);
+  }
+}
+
+TEST_F(Colmap, OfficialCheckpointBoostsTheDatabaseLikeTheLibrary) {
+  FB_REQUIRE_SHARED("weights/featurebooster-official/SIFT+Boost-F.pth");
+  const std::string model =
+      fbtest::shared_dir() + "/weights/featurebooster-official/SIFT+Boost-F.pth";
+  ASSERT_EQ(colmap_boost("boost --database_path " + db_ + " --model " + model).status, 0);
+  expect_boosted_like_direct_call(db_, original_, fb::Booster::load(model));
+}
+
+TEST_F(Colmap, OutputDatabaseLeavesTheInputUntouched) {
+  const std::string before = fbtest::read_bytes(db_);
+  const std::string out = dir_ + "/boosted.db";
+  const std::string model = fbtest::self_made_sift_model(dir_, "SIFT+Boost-B");
+  const auto r = colmap_boost("boost --database_path " + db_ + " --model " + model +
+                              " --output_database_path " + out);
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_EQ(fbtest::read_bytes(db_), before);
+  EXPECT_TRUE(fb::ColmapDatabase(out, fb::ColmapDatabase::Mode::kReadOnly).is_boosted());
+  EXPECT_FALSE(fs::exists(out + ".tmp-featurebooster"));
+  const auto exists = colmap_boost("boost --database_path " + db_ + " --model " + model +
+                                   " --output_database_path " + out);
+  EXPECT_NE(exists.status, 0);
+}
+
+TEST_F(Colmap, FailureHalfwayLeavesTheDatabaseAsItWas) {
+  fb::BoostDatabaseOptions o;
+  o.database_path = db_;
+  o.model = fbtest::self_made_sift_model(dir_, "SIFT+Boost-F");
+  o.fail_after_images = 2;
+  o.num_threads = 1;
+  EXPECT_THROW(fb::boost_database(o), fb::Error);
+  const auto after = fbtest::all_descriptors(db_);
+  for (const auto& [id, blob] : original_) EXPECT_TRUE(same_blob(after.at(id), blob)) << id;
+  EXPECT_FALSE(fb::ColmapDatabase(db_, fb::ColmapDatabase::Mode::kReadOnly).is_boosted());
+  // With an output path, nothing is left behind either.
+  o.output_database_path = dir_ + "/out.db";
+  EXPECT_THROW(fb::boost_database(o), fb::Error);
+  EXPECT_FALSE(fs::exists(o.output_database_path));
+  EXPECT_FALSE(fs::exists(o.output_database_path + ".tmp-featurebooster"));
+}
+
+TEST_F(Colmap, KilledBoostLeavesTheDatabaseWholeEitherWay) {
+  const std::string model = fbtest::self_made_sift_model(dir_, "SIFT+Boost-F");
+  for (const char* delay : {"0.05", "0.15", "0.3", "0.6"}) {
+    const std::string db = fbtest::fresh_sift_database(dir_ + "/kill.db");
+    fbtest::run_command("timeout -s KILL " + std::string(delay) + " " +
+                        fbtest::colmap_boost_path() + " boost --num_threads 1 --database_path " +
+                        db + " --model " + model);
+    EXPECT_EQ(
+        count_rows(db, "SELECT COUNT(*) FROM pragma_integrity_check WHERE integrity_check = 'ok'"),
+        1);
+    const bool boosted = fb::ColmapDatabase(db, fb::ColmapDatabase::Mode::kReadOnly).is_boosted();
+    const auto now = fbtest::all_descriptors(db);
+    for (const auto& [id, blob] : original_) {
+      // Never a mixture: all original, or all boosted (float32 blobs of 512 bytes a row).
+      EXPECT_EQ(same_blob(now.at(id), blob), !boosted) << "delay " << delay << " image " << id;
+    }
+  }
+}
+
+TEST_F(Colmap, NewerSchemasAreReadAndPreserved) {
+  sqlite3* h = nullptr;
+  ASSERT_EQ(sqlite3_open(db_.c_str(), &h), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(h,
+                         "CREATE TABLE frames (frame_id INTEGER PRIMARY KEY, rig_id INTEGER);"
+                         "INSERT INTO frames VALUES (7, 1);"
+                         "ALTER TABLE images ADD COLUMN frame_id INTEGER DEFAULT 7;"
+                         "ALTER TABLE descriptors ADD COLUMN type INTEGER DEFAULT 3;",
+                         nullptr, nullptr, nullptr),
+            SQLITE_OK);
+  sqlite3_close(h);
+  const std::string model = fbtest::self_made_sift_model(dir_, "SIFT+Boost-B");
+  ASSERT_EQ(colmap_boost("boost --database_path " + db_ + " --model " + model).status, 0);
+  ASSERT_EQ(colmap_boost("restore --database_path " + db_).status, 0);
+  EXPECT_EQ(count_rows(db_, "SELECT COUNT(*) FROM frames WHERE rig_id = 1"), 1);
+  EXPECT_EQ(count_rows(db_, "SELECT COUNT(*) FROM images WHERE frame_id = 7"), 4);
+  EXPECT_EQ(count_rows(db_, "SELECT COUNT(*) FROM descriptors WHERE type = 3"), 4);
+}
+
+TEST_F(Colmap, BoostedDatabaseStillOpensInColmapTools) {
+  const std::string model = fbtest::self_made_sift_model(dir_, "SIFT+Boost-F");
+  ASSERT_EQ(colmap_boost("boost --database_path " + db_ + " --model " + model).status, 0);
+  ASSERT_EQ(colmap("database_creator --database_path " + dir_ + "/empty.db").status, 0);
+  const auto merged = colmap("database_merger --database_path1 " + db_ + " --database_path2 " +
+                             dir_ + "/empty.db --merged_database_path " + dir_ + "/merged.db");
+  ASSERT_EQ(merged.status, 0) << merged.output;
+  const auto after = fbtest::all_descriptors(dir_ + "/merged.db");
+  EXPECT_EQ(after.size(), 4U);
+  EXPECT_EQ(after.begin()->second.cols, 512);
+}
+
+namespace {
+
+// Brute force: nearest and second nearest by double-precision distance.
+fb::MatchList reference_matches(const fb::RowMatrixXf& a, const fb::RowMatrixXf& b, double ratio) {
+  auto nearest = [](const fb::RowMatrixXf& x, const fb::RowMatrixXf& y, Eigen::Index i,
+                    double& best, double& second) {
+    Eigen::Index arg = -1;
+    best = second = 1e300;
+    for (Eigen::Index j = 0; j < y.rows(); ++j) {
+      const double d = (x.row(i).cast<double>() - y.row(j).cast<double>()).norm();
+      if (d < best) {
+        second = best;
+        best = d;
+        arg = j;
+      } else if (d < second) {
+        second = d;
+      }
+    }
+    return arg;
+  };
+  fb::MatchList out;
+  for (Eigen::Index i = 0; i < a.rows(); ++i) {
+    double best = 0, second = 0, back_best = 0, back_second = 0;
+    const Eigen::Index j = nearest(a, b, i, best, second);
+    if (j < 0 || !(best < ratio * second)) continue;
+    if (nearest(b, a, j, back_best, back_second) != i) continue;
+    out.push_back({static_cast<std::uint32_t>(i), static_cast<std::uint32_t>(j)});
+  }
+  return out;
+}
+
+}  // namespace
+
+TEST_F(Colmap, MatchWritesPairIdsAndTheRatioTestResultThenColmapVerifies) {
+  const auto r = colmap_boost("match --database_path " + db_ + " --max_ratio 0.8 --cross_check 1");
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("pairs/s"), std::string::npos);
+  const fb::ColmapDatabase db(db_, fb::ColmapDatabase::Mode::kReadOnly);
+  const auto images = db.images();
+  EXPECT_EQ(count_rows(db_, "SELECT COUNT(*) FROM matches"), 6);
+  for (std::size_t i = 0; i < images.size(); ++i) {
+    for (std::size_t j = i + 1; j < images.size(); ++j) {
+      const auto id1 = images[i].image_id;
+      const auto id2 = images[j].image_id;
+      EXPECT_EQ(count_rows(db_, "SELECT COUNT(*) FROM matches WHERE pair_id = " +
+                                    std::to_string(2147483647LL * id1 + id2)),
+                1);
+      const fb::RowMatrixXf d1 = fb::sift_from_uint8(as_u8(original_.at(id1)));
+      const fb::RowMatrixXf d2 = fb::sift_from_uint8(as_u8(original_.at(id2)));
+      const fb::MatchList got = db.read_matches(id1, id2);
+      EXPECT_EQ(got, reference_matches(d1, d2, 0.8)) << id1 << "-" << id2;
+      for (const auto& m : got) {
+        EXPECT_LT(m[0], d1.rows());
+        EXPECT_LT(m[1], d2.rows());
+      }
+    }
+  }
+  // COLMAP's verification found geometry for the warped views (a plane: homographies).
+  EXPECT_GE(db.inlier_statistics().first, 3);
+}
+
+TEST_F(Colmap, BinaryMatchingUsesTheHammingDistanceTest) {
+  const std::string model = fbtest::self_made_sift_model(dir_, "SIFT+Boost-B");
+  ASSERT_EQ(colmap_boost("boost --database_path " + db_ + " --model " + model).status, 0);
+  const auto r = colmap_boost("match --database_path " + db_ +
+                              " --max_distance 60 --max_ratio 1 --cross_check 0 --verify 0");
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("binary, Hamming"), std::string::npos) << r.output;
+  const fb::ColmapDatabase db(db_, fb::ColmapDatabase::Mode::kReadOnly);
+  const auto images = db.images();
+  const fb::RowMatrixXu8 a = as_u8(db.descriptors(images[0].image_id));
+  const fb::RowMatrixXu8 b = as_u8(db.descriptors(images[1].image_id));
+  const fb::MatchList got = db.read_matches(images[0].image_id, images[1].image_id);
+  std::size_t expected = 0;
+  for (Eigen::Index i = 0; i < a.rows(); ++i) {
+    int best = 1 << 20;
+    for (Eigen::Index j = 0; j < b.rows(); ++j) {
+      int d = 0;
+      for (Eigen::Index k = 0; k < 32; ++k)
+        d += __builtin_popcount(static_cast<unsigned>(a(i, k) ^ b(j, k)));
+      best = std::min(best, d);
+    }
+    if (best <= 60) ++expected;
+  }
+  EXPECT_EQ(got.size(), expected);
+  // Reversed pair order reads the same matches swapped.
+  const fb::MatchList reversed = db.read_matches(images[1].image_id, images[0].image_id);
+  ASSERT_EQ(reversed.size(), got.size());
+  if (!got.empty()) {
+    EXPECT_EQ(reversed[0][0], got[0][1]);
+  }
+}
+
+TEST_F(Colmap, PairsListMatchesOnlyThosePairs) {
+  const std::string list = dir_ + "/pairs.txt";
+  std::ofstream(list) << "view1.png view3.png\n\nview2.png view4.png\n";
+  const auto r = colmap_boost("match --database_path " + db_ +
+                              " --match_type pairs --match_list_path " + list + " --verify 0");
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_EQ(count_rows(db_, "SELECT COUNT(*) FROM matches"), 2);
+  std::ofstream(list) << "view1.png nosuch.png\n";
+  const auto bad = colmap_boost("match --database_path " + db_ +
+                                " --match_type pairs --match_list_path " + list + " --verify 0");
+  EXPECT_NE(bad.status, 0);
+  EXPECT_NE(bad.output.find("nosuch.png"), std::string::npos);
+}
+
+TEST_F(Colmap, EthExportImportRoundTrip) {
+  const std::string model = fbtest::self_made_sift_model(dir_, "SIFT+Boost-B");
+  const std::string boosted = dir_ + "/boosted.db";
+  ASSERT_EQ(colmap_boost("boost --database_path " + db_ + " --model " + model +
+                         " --output_database_path " + boosted)
+                .status,
+            0);
+  for (const std::string& source : {db_, boosted}) {
+    SCOPED_TRACE(source);
+    const std::string out = dir_ + "/eth-" + fs::path(source).stem().string();
+    ASSERT_EQ(colmap_boost("export --database_path " + source + " --output_path " + out).status, 0);
+    const fb::RowMatrixXf k = fb::read_feature_matrix(out + "/keypoints/view1.png.bin");
+    const fb::RowMatrixXf d = fb::read_feature_matrix(out + "/descriptors/view1.png.bin");
+    EXPECT_EQ(k.cols(), 4);
+    EXPECT_EQ(d.cols(), source == boosted ? 256 : 128);
+    const std::string target = fbtest::fresh_sift_database(dir_ + "/target.db");
+    const auto r = colmap_boost("import --database_path " + target + " --input_path " + out);
+    ASSERT_EQ(r.status, 0) << r.output;
+    const auto want = fbtest::all_descriptors(source);
+    const auto got = fbtest::all_descriptors(target);
+    for (const auto& [id, blob] : want) EXPECT_TRUE(same_blob(got.at(id), blob)) << id;
+    EXPECT_EQ(
+        fb::ColmapDatabase(target, fb::ColmapDatabase::Mode::kReadOnly).descriptor_state().kind,
+        source == boosted ? "binary" : "sift_uint8");
+  }
+}
+
+TEST_F(Colmap, BadInputsAreRefused) {
+  fbtest::write_bytes(dir_ + "/not.db", "hello");
+  EXPECT_NE(colmap_boost("boost --database_path " + dir_ + "/not.db --model SIFT+Boost-F").status,
+            0);
+  fb::ModelConfig orb = fb::registry_model("ORB+Boost-B");
+  orb.attentional_layers = 1;
+  fb::save_model(dir_ + "/orb.safetensors", orb, fb::random_weights(orb, 1));
+  const auto r =
+      colmap_boost("boost --database_path " + db_ + " --model " + dir_ + "/orb.safetensors");
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.output.find("SIFT"), std::string::npos) << r.output;
+  EXPECT_NE(colmap_boost("restore --database_path " + db_).status, 0);  // nothing to restore
+}
+
+TEST(ColmapPipeline, ReconstructsTheMultiviewSetsWithSiftAndTheOfficialBooster) {
+  FB_REQUIRE_COLMAP();
+  FB_REQUIRE_SHARED("data/dev-eval/multiview/st_pauls_cathedral");
+  const std::string dir = fbtest::temp_dir("pipeline");
+  const std::string images = fbtest::shared_dir() + "/data/dev-eval/multiview/st_pauls_cathedral";
+  std::vector<std::string> models = {"sift"};
+  if (fbtest::shared_has("weights/featurebooster-official/SIFT+Boost-F.pth")) {
+    models.push_back(fbtest::shared_dir() + "/weights/featurebooster-official/SIFT+Boost-F.pth");
+  }
+  for (std::size_t i = 0; i < models.size(); ++i) {
+    const std::string w = dir + "/ws" + std::to_string(i);
+    const auto r = colmap_boost("pipeline --image_path " + images + " --workspace_path " + w +
+                                " --model " + models[i] + " --num_threads 2");
+    ASSERT_EQ(r.status, 0) << r.output;
+    const nlohmann::json s = nlohmann::json::parse(std::ifstream(w + "/stats.json"));
+    for (const char* key : {"num_images", "num_reg_images", "num_sparse_points", "num_observations",
+                            "mean_track_length", "num_observations_per_image", "mean_reproj_error",
+                            "num_inlier_pairs", "num_inlier_matches"}) {
+      EXPECT_TRUE(s.contains(key)) << key;
+    }
+    EXPECT_EQ(s["num_images"], 5);
+    EXPECT_GE(s["num_reg_images"].get<int>(), 4);
+    EXPECT_GT(s["num_sparse_points"].get<int>(), 100);
+    std::cout << r.output;
+    const auto again = colmap_boost("pipeline --image_path " + images + " --workspace_path " + w +
+                                    " --model sift");
+    EXPECT_NE(again.status, 0);  // an earlier run is not overwritten silently
+  }
+}
