@@ -130,6 +130,11 @@ void run_pipeline(const PipelineOptions& o) {
                                    "--image_path",         o.image_path,
                                    "--output_path",        sparse.string(),
                                    "--Mapper.num_threads", threads};
+  // COLMAP drops models under 10 images unless they hold every image; small sets would then
+  // fail on one unregistered image. The statistics use the largest model either way.
+  if (o.mapper_args.find("--Mapper.min_model_size") == std::string::npos) {
+    args.insert(args.end(), {"--Mapper.min_model_size", "3"});
+  }
   for (const auto& a : split_args(o.mapper_args)) args.push_back(a);
   run_colmap(colmap, "mapper", args);
 

@@ -1,0 +1,103 @@
+#!/usr/bin/env python3
+"""The ETH local-feature benchmark's SfM protocol, driving `colmap_boost pipeline`.
+
+For a dataset folder in the ETH layout (images/, optionally database.db with the features the
+benchmark prescribes), runs every method in its own workspace and prints one table with the
+paper's columns. Python 3 standard library only.
+
+    eth_sfm_scripts/run_benchmark.py --dataset_path Fountain --workspace_path runs/Fountain \
+        --method sift --method rootsift --method SIFT+Boost-F --method SIFT+Boost-B
+"""
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+
+COLUMNS = [  # (stats key, header, format)
+    ("num_images", "images", "{:d}"),
+    ("num_reg_images", "registered", "{:d}"),
+    ("num_sparse_points", "sparse points", "{:d}"),
+    ("num_observations", "observations", "{:d}"),
+    ("mean_track_length", "track length", "{:.2f}"),
+    ("mean_reproj_error", "reproj. error", "{:.3f}"),
+    ("num_inlier_pairs", "inlier pairs", "{:d}"),
+    ("num_inlier_matches", "inlier matches", "{:d}"),
+]
+
+
+def run_method(args, method, index):
+    workspace = os.path.join(args.workspace_path, "%02d-%s" % (index, os.path.basename(method)))
+    stats = os.path.join(workspace, "stats.json")
+    if os.path.exists(stats) and not args.overwrite:
+        print("[%s] reusing %s" % (method, stats), file=sys.stderr)
+    else:
+        command = [args.colmap_boost, "pipeline",
+                   "--image_path", os.path.join(args.dataset_path, "images"),
+                   "--workspace_path", workspace, "--model", method,
+                   "--num_threads", str(args.num_threads), "--overwrite", "1"]
+        database = os.path.join(args.dataset_path, "database.db")
+        if os.path.exists(database):
+            command += ["--database_path", database]
+        if args.feature_extractor_args:
+            command += ["--feature_extractor_args", args.feature_extractor_args]
+        if args.mapper_args:
+            command += ["--mapper_args", args.mapper_args]
+        print("[%s] %s" % (method, " ".join(command)), file=sys.stderr)
+        start = time.time()
+        result = subprocess.run(command)
+        if result.returncode != 0:
+            print("[%s] failed (exit %d); see %s/colmap.log" % (method, result.returncode, workspace),
+                  file=sys.stderr)
+            return None
+        print("[%s] done in %.0f s" % (method, time.time() - start), file=sys.stderr)
+    with open(stats) as f:
+        return json.load(f)
+
+
+def print_table(rows, out):
+    headers = ["method"] + [h for _, h, _ in COLUMNS]
+    cells = []
+    for method, stats in rows:
+        if stats is None:
+            cells.append([method] + ["failed"] + [""] * (len(COLUMNS) - 1))
+        else:
+            cells.append([stats.get("method", method)] +
+                         [fmt.format(stats[key]) for key, _, fmt in COLUMNS])
+    widths = [max(len(r[i]) for r in cells + [headers]) for i in range(len(headers))]
+    line = lambda r: "| " + " | ".join(c.ljust(w) for c, w in zip(r, widths)) + " |"
+    print(line(headers), file=out)
+    print("|" + "|".join("-" * (w + 2) for w in widths) + "|", file=out)
+    for r in cells:
+        print(line(r), file=out)
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--dataset_path", required=True, help="folder with images/ (and database.db)")
+    p.add_argument("--workspace_path", required=True, help="one workspace per method goes here")
+    p.add_argument("--method", action="append", dest="methods",
+                   help="sift, rootsift, a registry name, .safetensors, .pth or .json (repeatable; "
+                        "default: sift rootsift SIFT+Boost-F SIFT+Boost-B)")
+    p.add_argument("--colmap_boost", default=shutil.which("colmap_boost") or "colmap_boost")
+    p.add_argument("--num_threads", type=int, default=0)
+    p.add_argument("--feature_extractor_args", default="")
+    p.add_argument("--mapper_args", default="")
+    p.add_argument("--overwrite", action="store_true", help="rerun methods that already have stats")
+    p.add_argument("--output_path", help="also write the table (Markdown) here")
+    args = p.parse_args()
+    if not os.path.isdir(os.path.join(args.dataset_path, "images")):
+        p.error("%s has no images/ folder" % args.dataset_path)
+    methods = args.methods or ["sift", "rootsift", "SIFT+Boost-F", "SIFT+Boost-B"]
+    rows = [(m, run_method(args, m, i)) for i, m in enumerate(methods)]
+    print_table(rows, sys.stdout)
+    if args.output_path:
+        with open(args.output_path, "w") as f:
+            print_table(rows, f)
+    return 0 if all(s is not None for _, s in rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
