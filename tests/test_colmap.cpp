@@ -342,6 +342,25 @@ TEST_F(Colmap, BadInputsAreRefused) {
   EXPECT_NE(colmap_boost("restore --database_path " + db_).status, 0);  // nothing to restore
 }
 
+TEST(ColmapPipeline, ReconstructsTheBundledSceneWithSiftAndASelfMadeBooster) {
+  FB_REQUIRE_COLMAP();
+  const std::string dir = fbtest::temp_dir("pipeline_scene");
+  const std::string images = FEATUREBOOSTER_SOURCE_DIR "/examples/scene";
+  for (const std::string& model :
+       {std::string("sift"), fbtest::self_made_sift_model(dir, "SIFT+Boost-B")}) {
+    const std::string w = dir + "/ws-" + fs::path(model).stem().string();
+    const auto r =
+        colmap_boost("pipeline --image_path " + images + " --workspace_path " + w + " --model " +
+                     model + " --num_threads 2 --output_path " + w + "/s.json");
+    ASSERT_EQ(r.status, 0) << r.output;
+    const nlohmann::json s = nlohmann::json::parse(std::ifstream(w + "/s.json"));
+    EXPECT_EQ(s["num_images"], 5);
+    EXPECT_GE(s["num_reg_images"].get<int>(), 3) << model;
+    EXPECT_EQ(s["method"], model == "sift" ? "sift" : "SIFT+Boost-B");
+    EXPECT_NE(r.output.find(" reg "), std::string::npos);  // the table row
+  }
+}
+
 TEST(ColmapPipeline, ReconstructsTheMultiviewSetsWithSiftAndTheOfficialBooster) {
   FB_REQUIRE_COLMAP();
   FB_REQUIRE_SHARED("data/dev-eval/multiview/st_pauls_cathedral");

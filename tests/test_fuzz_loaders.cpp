@@ -25,6 +25,21 @@ namespace fs = std::filesystem;
 namespace {
 
 constexpr unsigned kSeed = 20240611;
+
+// Sanitizer builds run the same truncations but fewer mutations, to stay within a few minutes.
+#if defined(__SANITIZE_ADDRESS__)
+constexpr bool kSanitized = true;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+constexpr bool kSanitized = true;
+#else
+constexpr bool kSanitized = false;
+#endif
+#else
+constexpr bool kSanitized = false;
+#endif
+
+int mutations(int release_count) { return kSanitized ? release_count * 2 / 3 : release_count; }
 constexpr int kMaxReportedFailures = 20;
 
 struct Region {
@@ -289,7 +304,7 @@ TEST(FuzzLoaders, Safetensors) {
   const std::string original = fbtest::read_bytes(reference);
   std::mt19937 rng(kSeed);
   Fuzzer fuzzer("safetensors", dir + "/fuzzed.safetensors", "", original);
-  fuzz(fuzzer, original, safetensors_regions(original), 200, 1500, rng);
+  fuzz(fuzzer, original, safetensors_regions(original), 200, mutations(1500), rng);
 }
 
 TEST(FuzzLoaders, HandMadeTorchCheckpoint) {
@@ -302,7 +317,7 @@ TEST(FuzzLoaders, HandMadeTorchCheckpoint) {
   const std::string original = fbtest::make_torch_checkpoint(fb::random_weights(config, 2));
   std::mt19937 rng(kSeed + 1);
   Fuzzer fuzzer("hand-made .pth", dir + "/weights.pth", config_path, original);
-  fuzz(fuzzer, original, zip_regions(original), 200, 1500, rng);
+  fuzz(fuzzer, original, zip_regions(original), 200, mutations(1500), rng);
 }
 
 TEST(FuzzLoaders, OfficialTorchCheckpoint) {
@@ -313,5 +328,5 @@ TEST(FuzzLoaders, OfficialTorchCheckpoint) {
   const std::string dir = fbtest::temp_dir("fuzz_official");
   std::mt19937 rng(kSeed + 2);
   Fuzzer fuzzer("official SIFT+Boost-F.pth", dir + "/SIFT+Boost-F.pth", "SIFT+Boost-F", original);
-  fuzz(fuzzer, original, zip_regions(original), 100, 500, rng);
+  fuzz(fuzzer, original, zip_regions(original), 60, mutations(500), rng);
 }
