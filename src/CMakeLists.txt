@@ -9,6 +9,7 @@ add_library(featurebooster
   colmap_steps.cpp
   config.cpp
   eth_features.cpp
+  evaluation.cpp
   feature_files.cpp
   file_io.cpp
   geometry.cpp
@@ -16,6 +17,7 @@ add_library(featurebooster
   model_loading.cpp
   network.cpp
   pickle_state_dict.cpp
+  plots.cpp
   safetensors.cpp
   torch_checkpoint.cpp
   zip_archive.cpp
@@ -26,8 +28,8 @@ target_include_directories(featurebooster
   PUBLIC "$<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>" "$<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>"
   PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}")
 target_link_libraries(featurebooster
-  PUBLIC Eigen3::Eigen opencv_core opencv_features2d nlohmann_json::nlohmann_json
-  PRIVATE ZLIB::ZLIB SQLite::SQLite3 $<BUILD_INTERFACE:featurebooster_warnings>)
+  PUBLIC Eigen3::Eigen opencv_core opencv_features2d opencv_imgproc nlohmann_json::nlohmann_json
+  PRIVATE ZLIB::ZLIB SQLite::SQLite3 opencv_calib3d $<BUILD_INTERFACE:featurebooster_warnings>)
 target_compile_definitions(featurebooster PRIVATE
   FEATUREBOOSTER_MODEL_DIR="${FEATUREBOOSTER_MODEL_DIR}"
   FEATUREBOOSTER_SOURCE_MODEL_DIR="${PROJECT_SOURCE_DIR}/models")

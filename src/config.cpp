@@ -1,6 +1,8 @@
 #include "featurebooster/config.hpp"
 
+#include <algorithm>
 #include <fstream>
+#include <type_traits>
 
 #include "featurebooster/error.hpp"
 #include "registry_data.hpp"
@@ -54,9 +56,24 @@ std::string enum_name(const EnumName<Enum> (&table)[N], Enum value) {
   return "?";
 }
 
+// Integers must be written as integers: 4.5 layers is an error, not 4.
+bool integral_json(const json& v) {
+  if (v.is_array()) return std::all_of(v.begin(), v.end(), integral_json);
+  return v.is_number_integer();
+}
+
 template <typename T>
 void read_field(const json& j, const char* key, T& out) {
   if (!j.contains(key)) return;
+  if constexpr (std::is_integral_v<T> && !std::is_same_v<T, bool>) {
+    if (!integral_json(j.at(key)))
+      throw Error("configuration field '" + std::string(key) + "' must be an integer");
+  }
+  if constexpr (std::is_same_v<T, std::vector<int>>) {
+    if (!j.at(key).is_array() || !integral_json(j.at(key))) {
+      throw Error("configuration field '" + std::string(key) + "' must be a list of integers");
+    }
+  }
   try {
     out = j.at(key).get<T>();
   } catch (const json::exception& e) {

@@ -56,6 +56,12 @@ class Binder {
       throw Error("tensor '" + name + "' has shape " + shape_text(it->second.shape) +
                   ", the configuration needs " + shape_text(shape));
     }
+    std::int64_t numel = 1;
+    for (std::int64_t d : shape) numel *= d;
+    if (static_cast<std::int64_t>(it->second.data.size()) != numel) {
+      throw Error("tensor '" + name + "' holds " + std::to_string(it->second.data.size()) +
+                  " values, its shape " + shape_text(shape) + " needs " + std::to_string(numel));
+    }
     used_.insert(name);
     return it->second;
   }

@@ -35,7 +35,7 @@ struct Value {
   PickledTensor tensor;         // storage (key, type, numel) and tensor
 };
 
-ValuePtr make(Value::Kind kind) {
+ValuePtr make_value(Value::Kind kind) {
   auto v = std::make_shared<Value>();
   v->kind = kind;
   return v;
@@ -55,6 +55,13 @@ class Machine {
  public:
   Machine(const std::vector<unsigned char>& bytes, const std::string& label)
       : bytes_(bytes), label_(label) {}
+  // Containers are emptied one by one: a crafted pickle's cycles cannot leak, and deeply
+  // nested values are not freed by deep recursion.
+  ~Machine() {
+    for (auto& c : containers_) c->items.clear();
+  }
+  Machine(const Machine&) = delete;
+  Machine& operator=(const Machine&) = delete;
 
   ValuePtr run() {
     while (true) {
@@ -176,6 +183,15 @@ class Machine {
   std::vector<ValuePtr> stack_;
   std::vector<std::size_t> marks_;
   std::unordered_map<std::uint64_t, ValuePtr> memo_;
+  std::vector<ValuePtr> containers_;
+
+  ValuePtr make(Value::Kind kind) {
+    ValuePtr v = make_value(kind);
+    if (kind == Value::Kind::kTuple || kind == Value::Kind::kList || kind == Value::Kind::kDict) {
+      containers_.push_back(v);
+    }
+    return v;
+  }
 };
 
 std::int64_t as_int(const ValuePtr& v, const char* what, const std::string& label) {

@@ -1,3 +1,4 @@
+#include <algorithm>
 #include <cstring>
 #include <nlohmann/json.hpp>
 
@@ -64,6 +65,14 @@ SafetensorsFile read_safetensors(const std::string& path) {
     try {
       const std::string dtype = info.at("dtype").get<std::string>();
       if (dtype != "F32") throw Error(where + " has dtype " + dtype + " (only F32 is supported)");
+      for (const char* key : {"shape", "data_offsets"}) {
+        const auto& values = info.at(key);
+        if (!values.is_array() || !std::all_of(values.begin(), values.end(), [](const json& v) {
+              return v.is_number_unsigned();
+            })) {
+          throw Error(where + ": '" + key + "' must be a list of non-negative integers");
+        }
+      }
       Tensor t;
       t.shape = info.at("shape").get<std::vector<std::int64_t>>();
       const auto offsets = info.at("data_offsets").get<std::vector<std::uint64_t>>();

@@ -34,14 +34,21 @@ Tensor gather(const detail::PickledTensor& p, const std::vector<float>& storage,
   std::int64_t last = p.offset;
   for (std::size_t d = 0; d < p.shape.size(); ++d) {
     if (p.shape[d] < 0 || p.stride[d] < 0) throw Error(where + " has a negative size or stride");
-    if (p.shape[d] != 0 && numel > kMaxElements / std::max<std::int64_t>(p.shape[d], 1)) {
+    std::int64_t extent = 0;
+    // Checked arithmetic: a crafted stride must not wrap around the bounds check below.
+    if (__builtin_mul_overflow(numel, p.shape[d], &numel) || numel > kMaxElements ||
+        (p.shape[d] > 0 && (__builtin_mul_overflow(p.shape[d] - 1, p.stride[d], &extent) ||
+                            __builtin_add_overflow(last, extent, &last)))) {
       throw Error(where + " is impossibly large");
     }
-    numel *= p.shape[d];
-    if (p.shape[d] > 0) last += (p.shape[d] - 1) * p.stride[d];
   }
   if (numel > 0 && (p.offset < 0 || last >= static_cast<std::int64_t>(storage.size()))) {
     throw Error(where + " reaches past the end of its storage '" + p.storage_key + "'");
+  }
+  // A state_dict's tensors never hold more elements than their storage; broadcast views
+  // (stride 0) that would could make a tiny file allocate gigabytes.
+  if (numel > static_cast<std::int64_t>(storage.size())) {
+    throw Error(where + " is a broadcast view larger than its storage (not supported)");
   }
   t.data.resize(static_cast<std::size_t>(numel));
   std::vector<std::int64_t> index(p.shape.size(), 0);

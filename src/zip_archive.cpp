@@ -149,6 +149,11 @@ std::vector<unsigned char> ZipArchive::read(const std::string& name) const {
         e.compressed_size > std::numeric_limits<uInt>::max()) {
       throw Error(label_ + ": deflated zip entry '" + name + "' is too large");
     }
+    // Deflate expands at most about 1032:1; a larger claim is corrupt, and must not make a tiny
+    // file allocate gigabytes.
+    if (e.size > e.compressed_size * 1032 + 1024) {
+      throw Error(label_ + ": zip entry '" + name + "' claims an impossible uncompressed size");
+    }
     out.resize(e.size);
     z_stream zs{};
     if (inflateInit2(&zs, -MAX_WBITS) != Z_OK) throw Error("zlib initialisation failed");

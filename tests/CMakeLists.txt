@@ -17,10 +17,13 @@ set(FEATUREBOOSTER_TESTS
   test_cli
   test_colmap
   test_config
+  test_eval_commands
+  test_evaluation
   test_geometry
   test_golden
   test_matcher
   test_network
+  test_plots
   test_weights)
 foreach(name IN LISTS FEATUREBOOSTER_TESTS)
   add_executable(${name} ${name}.cpp)

@@ -117,4 +117,10 @@ TEST(Config, InconsistentFieldsAreNamed) {
       error_of(R"({"base": "SIFT+Boost-F", "descriptor_dim": "wide"})").find("descriptor_dim"),
       std::string::npos);
   EXPECT_NE(error_of("[1, 2]").find("JSON object"), std::string::npos);
+  EXPECT_NE(
+      error_of(R"({"base": "SIFT+Boost-F", "attentional_layers": 4.5})").find("must be an integer"),
+      std::string::npos);
+  EXPECT_NE(error_of(R"({"base": "SIFT+Boost-F", "keypoint_encoder": [32, 64.5]})")
+                .find("list of integers"),
+            std::string::npos);
 }

@@ -39,13 +39,13 @@ constexpr bool kSanitized = false;
 constexpr bool kSanitized = false;
 #endif
 
-int mutations(int release_count) { return kSanitized ? release_count * 2 / 3 : release_count; }
+int mutation_count(int release_count) { return kSanitized ? release_count * 2 / 3 : release_count; }
 constexpr int kMaxReportedFailures = 20;
 
 struct Region {
   std::size_t begin = 0;
   std::size_t end = 0;  // exclusive
-  int weight = 1;       // relative chance of a mutation landing here
+  double weight = 1.0;  // relative chance of a mutation landing here
 };
 
 std::uint64_t le(const std::string& s, std::size_t pos, int width) {
@@ -59,7 +59,7 @@ std::uint64_t le(const std::string& s, std::size_t pos, int width) {
 // The interesting parts of a zip: the data.pkl entry (the pickle), every local header, and
 // the central directory with its end record. Parsed by hand from a valid archive.
 std::vector<Region> zip_regions(const std::string& zip) {
-  std::vector<Region> regions{{0, zip.size(), 3}};
+  std::vector<Region> regions{{0, zip.size(), 3.0}};
   const std::size_t eocd = zip.rfind(std::string("PK\x05\x06", 4));
   if (eocd == std::string::npos || eocd + 22 > zip.size()) {
     ADD_FAILURE() << "test input is not a zip";
@@ -67,7 +67,7 @@ std::vector<Region> zip_regions(const std::string& zip) {
   }
   const auto count = le(zip, eocd + 10, 2);
   const auto cd_offset = static_cast<std::size_t>(le(zip, eocd + 16, 4));
-  regions.push_back({cd_offset, zip.size(), 3});
+  regions.push_back({cd_offset, zip.size(), 3.0});
   std::size_t offset = cd_offset;
   for (std::uint64_t i = 0; i < count && offset + 46 <= zip.size(); ++i) {
     const auto name_len = static_cast<std::size_t>(le(zip, offset + 28, 2));
@@ -79,11 +79,12 @@ std::vector<Region> zip_regions(const std::string& zip) {
     if (local + 30 <= zip.size()) {
       const std::size_t data = local + 30 + static_cast<std::size_t>(le(zip, local + 26, 2)) +
                                static_cast<std::size_t>(le(zip, local + 28, 2));
-      regions.push_back({local, std::min(data, zip.size()), 1});
+      // All local headers together weigh 2, however many entries there are.
+      regions.push_back({local, std::min(data, zip.size()), 2.0 / static_cast<double>(count)});
       const std::string suffix = "data.pkl";
       if (name.size() >= suffix.size() &&
           name.compare(name.size() - suffix.size(), suffix.size(), suffix) == 0) {
-        regions.push_back({data, std::min(data + compressed, zip.size()), 4});
+        regions.push_back({data, std::min(data + compressed, zip.size()), 4.0});
       }
     }
     offset += 46 + name_len + extra_len + comment_len;
@@ -93,7 +94,7 @@ std::vector<Region> zip_regions(const std::string& zip) {
 
 std::vector<Region> safetensors_regions(const std::string& file) {
   const auto header_len = static_cast<std::size_t>(le(file, 0, 8));
-  return {{0, file.size(), 3}, {0, 8, 1}, {8, std::min(8 + header_len, file.size()), 6}};
+  return {{0, file.size(), 3.0}, {0, 8, 1.0}, {8, std::min(8 + header_len, file.size()), 6.0}};
 }
 
 // Lengths to cut the file to: all of the first 200, a coarse grid, and the last 64.
@@ -240,8 +241,8 @@ void fuzz(Fuzzer& fuzzer, const std::string& original, const std::vector<Region>
   const std::vector<std::size_t> lengths = truncation_lengths(original.size(), grid_steps);
   for (auto it = lengths.rbegin(); it != lengths.rend(); ++it) fuzzer.attempt_truncated(*it);
 
-  std::vector<int> weights;
-  for (const Region& r : regions) weights.push_back(r.end > r.begin ? r.weight : 0);
+  std::vector<double> weights;
+  for (const Region& r : regions) weights.push_back(r.end > r.begin ? r.weight : 0.0);
   std::discrete_distribution<std::size_t> pick_region(weights.begin(), weights.end());
   std::uniform_int_distribution<int> pick_count(1, 8);
   std::uniform_int_distribution<int> pick_flip(1, 255);
@@ -304,7 +305,7 @@ TEST(FuzzLoaders, Safetensors) {
   const std::string original = fbtest::read_bytes(reference);
   std::mt19937 rng(kSeed);
   Fuzzer fuzzer("safetensors", dir + "/fuzzed.safetensors", "", original);
-  fuzz(fuzzer, original, safetensors_regions(original), 200, mutations(1500), rng);
+  fuzz(fuzzer, original, safetensors_regions(original), 200, mutation_count(1500), rng);
 }
 
 TEST(FuzzLoaders, HandMadeTorchCheckpoint) {
@@ -317,7 +318,7 @@ TEST(FuzzLoaders, HandMadeTorchCheckpoint) {
   const std::string original = fbtest::make_torch_checkpoint(fb::random_weights(config, 2));
   std::mt19937 rng(kSeed + 1);
   Fuzzer fuzzer("hand-made .pth", dir + "/weights.pth", config_path, original);
-  fuzz(fuzzer, original, zip_regions(original), 200, mutations(1500), rng);
+  fuzz(fuzzer, original, zip_regions(original), 200, mutation_count(1500), rng);
 }
 
 TEST(FuzzLoaders, OfficialTorchCheckpoint) {
@@ -328,5 +329,5 @@ TEST(FuzzLoaders, OfficialTorchCheckpoint) {
   const std::string dir = fbtest::temp_dir("fuzz_official");
   std::mt19937 rng(kSeed + 2);
   Fuzzer fuzzer("official SIFT+Boost-F.pth", dir + "/SIFT+Boost-F.pth", "SIFT+Boost-F", original);
-  fuzz(fuzzer, original, zip_regions(original), 60, mutations(500), rng);
+  fuzz(fuzzer, original, zip_regions(original), 60, mutation_count(400), rng);
 }

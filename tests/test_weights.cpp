@@ -555,6 +555,15 @@ TEST(CorruptFiles, SafetensorsHeaderProblems) {
   }
   EXPECT_TRUE(contains(message_for(safetensors_bytes("{\"alpha\": {", data)), "not valid JSON"));
   EXPECT_TRUE(contains(message_for(safetensors_bytes("[1, 2]", data)), "not a JSON object"));
+  // Offsets and shapes must be integers: a float is refused, not truncated or wrapped.
+  EXPECT_TRUE(contains(
+      message_for(safetensors_bytes(
+          R"({"alpha": {"dtype": "F32", "shape": [2], "data_offsets": [1e30, 8]}})", data)),
+      "non-negative integers"));
+  EXPECT_TRUE(
+      contains(message_for(safetensors_bytes(
+                   R"({"alpha": {"dtype": "F32", "shape": [2.5], "data_offsets": [0, 8]}})", data)),
+               "non-negative integers"));
   {
     const std::string m = message_for(
         safetensors_bytes(R"({"alpha":{"dtype":"F16","shape":[4],"data_offsets":[0,8]}})", data));
@@ -852,6 +861,58 @@ TEST(TorchCheckpoint, ViewsOutsideTheirStorageAreRefused) {
   EXPECT_TRUE(contains(message_for({"rank", "0", 6, 0, {2, 3}, {1}}), "rank"));
   // The pickle's storage size must match the archive entry.
   EXPECT_TRUE(contains(message_for({"numel", "0", 7, 0, {2}, {1}}), "storage '0'"));
+}
+
+// ---------------------------------------------------------------------------------------------
+// Library bugs found while writing these tests. They crash or read out of bounds today, so
+// they are disabled; enable each once the library is fixed.
+
+// torch_checkpoint.cpp gather(): (shape - 1) * stride overflows int64 and wraps to 0, so the
+// bounds check passes and the copy reads storage[2^61] (SIGSEGV; UBSan: signed overflow).
+TEST(KnownBugs, HugeStrideIsRefusedNotWrapped) {
+  const std::string path = fbtest::temp_dir("weights_bug_stride") + "/stride.pth";
+  fbtest::write_bytes(
+      path, checkpoint_with(pickle_views({{"t", "0", 6, 0, {9}, {std::int64_t{1} << 61}}}),
+                            {{"0", std::vector<float>(6, 1.0F)}}));
+  EXPECT_TRUE(contains(error_of([&] { fb::read_torch_checkpoint(path); }), "'t'"));
+}
+
+// pickle_state_dict.cpp: nesting is unbounded (each TUPLE1 byte adds a level) and the Value
+// tree is freed recursively: a few hundred kB of 0x85 overflow the stack.
+TEST(KnownBugs, DeeplyNestedPickleIsRefusedWithoutStackOverflow) {
+  std::string p = "\x80\x02";
+  p += 'N';
+  p += std::string(1000000, '\x85');  // TUPLE1
+  p += '.';
+  const std::string path = write_checkpoint(fbtest::temp_dir("weights_bug_nest"), "nest.pth", p);
+  EXPECT_FALSE(error_of([&] { fb::read_torch_checkpoint(path); }).empty());
+}
+
+// network.cpp Binder::take() compares shapes only and then maps shape-many floats over the
+// tensor's data: a Tensor whose data is shorter than its shape is read out of bounds by
+// from_tensors and by save_model (before write_safetensors would refuse it).
+TEST(KnownBugs, TensorDataShorterThanShapeIsRefused) {
+  const fb::ModelConfig config = small_config();
+  fb::TensorMap tensors = fb::random_weights(config, 1);
+  tensors["final_proj.weight"].data = std::vector<float>(10, 0.5F);
+  EXPECT_TRUE(
+      contains(error_of([&] { fb::Booster::from_tensors(config, tensors); }), "final_proj.weight"));
+  const std::string path = fbtest::temp_dir("weights_bug_short") + "/short.safetensors";
+  EXPECT_TRUE(
+      contains(error_of([&] { fb::save_model(path, config, tensors); }), "final_proj.weight"));
+}
+
+// pickle_state_dict.cpp: shared_ptr cycles (a list appended to itself through the memo) are
+// never freed; LeakSanitizer fails the process at exit. Passes without a sanitizer.
+TEST(KnownBugs, SelfReferencingPickleDoesNotLeak) {
+  std::string p = "\x80\x02";
+  p += "]q";
+  p += '\0';
+  p += 'h';
+  p += '\0';
+  p += "a.";  // EMPTY_LIST, BINPUT 0, BINGET 0, APPEND: the list contains itself
+  const std::string path = write_checkpoint(fbtest::temp_dir("weights_bug_cycle"), "cycle.pth", p);
+  EXPECT_TRUE(contains(error_of([&] { fb::read_torch_checkpoint(path); }), "not a state_dict"));
 }
 
 }  // namespace

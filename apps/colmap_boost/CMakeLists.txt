@@ -5,6 +5,10 @@ add_executable(colmap_boost
   colmap_runner.cpp
   convert_command.cpp
   database_commands.cpp
+  draw_matches_command.cpp
+  eval_features.cpp
+  eval_hpatches_command.cpp
+  eval_pairs_command.cpp
   export_import_commands.cpp
   match_command.cpp
   models_command.cpp

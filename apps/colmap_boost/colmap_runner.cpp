@@ -44,6 +44,7 @@ std::string run_colmap(const ColmapRun& run, const std::string& verb,
   std::vector<std::string> argv_strings = {run.executable, verb};
   argv_strings.insert(argv_strings.end(), args.begin(), args.end());
   std::vector<char*> argv;
+  argv.reserve(argv_strings.size() + 1);
   for (auto& s : argv_strings) argv.push_back(s.data());
   argv.push_back(nullptr);
 
@@ -62,7 +63,7 @@ std::string run_colmap(const ColmapRun& run, const std::string& verb,
   }
   int status = 0;
   waitpid(pid, &status, 0);
-  const std::string output = read_all(capture);
+  std::string output = read_all(capture);
   std::remove(capture.c_str());
   {
     std::ofstream log(run.log_path, std::ios::app);

@@ -12,6 +12,9 @@ void add_boost_restore_commands(CLI::App& app);
 void add_match_command(CLI::App& app);
 void add_export_import_commands(CLI::App& app);
 void add_pipeline_command(CLI::App& app);
+void add_eval_hpatches_command(CLI::App& app);
+void add_eval_pairs_command(CLI::App& app);
+void add_draw_matches_command(CLI::App& app);
 
 // Matching plus optional COLMAP verification, shared by `match` and `pipeline`.
 struct MatchStepResult {

@@ -17,6 +17,9 @@ int main(int argc, char** argv) {
   add_match_command(app);
   add_export_import_commands(app);
   add_pipeline_command(app);
+  add_eval_hpatches_command(app);
+  add_eval_pairs_command(app);
+  add_draw_matches_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

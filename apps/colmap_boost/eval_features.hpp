@@ -1,0 +1,66 @@
+#pragma once
+
+#include <featurebooster/booster.hpp>
+#include <featurebooster/colmap_steps.hpp>
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "colmap_runner.hpp"
+
+// Features of one image as the evaluations use them.
+struct EvalFeatures {
+  featurebooster::RowMatrixXf keypoints;  // N x 2 pixels, pixel centre at 0 (homography convention)
+  featurebooster::MatchableDescriptors descriptors;
+};
+
+struct ExtractionOptions {
+  std::optional<int> max_num_features;
+  std::string sift_args = "--SiftExtraction.first_octave 0 --SiftExtraction.peak_threshold 0.01";
+  std::string work_dir;  // scratch folder for COLMAP databases and the log
+  int num_threads = 0;
+};
+
+// COLMAP SIFT of images, extracted by the real `colmap feature_extractor` once per image and
+// shared by every method that needs SIFT.
+class SiftCache {
+ public:
+  explicit SiftCache(ExtractionOptions options);
+  struct Raw {
+    featurebooster::RowMatrixXf keypoints;  // as COLMAP stores them
+    featurebooster::RowMatrixXu8 descriptors;
+    int width = 0, height = 0;
+  };
+  const Raw& get(const std::string& dir, const std::string& name);
+  void extract(const std::string& dir, const std::vector<std::string>& names);
+  const ExtractionOptions& options() const { return options_; }
+
+ private:
+  ExtractionOptions options_;
+  ColmapRun colmap_;
+  std::map<std::string, Raw> cache_;
+  int batches_ = 0;
+};
+
+// A method as named on the command line: sift, rootsift, orb, or a model (registry name,
+// .safetensors, .pth, JSON) applied to the features its configuration names.
+class EvalMethod {
+ public:
+  explicit EvalMethod(std::string spec);
+  const std::string& name() const { return spec_; }  // as given: the results' key
+  std::string label() const;                         // short: the model's name, for pictures
+  const std::string& feature() const { return feature_; }
+  // The method's own ratio / distance test (registry), mutual check on.
+  featurebooster::MatchOptions default_match_options() const;
+  EvalFeatures features(const std::string& dir, const std::string& name, SiftCache& sift) const;
+
+ private:
+  std::string spec_;
+  std::string feature_;  // "sift", "rootsift" or "orb"
+  std::optional<featurebooster::Booster> booster_;
+};
+
+featurebooster::MatchList match_features(const EvalFeatures& a, const EvalFeatures& b,
+                                         const featurebooster::MatchOptions& options);

@@ -1,0 +1,198 @@
+#include <unistd.h>
+
+#include <chrono>
+#include <featurebooster/error.hpp>
+#include <featurebooster/evaluation.hpp>
+#include <featurebooster/plots.hpp>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <iostream>
+#include <nlohmann/json.hpp>
+
+#include "commands.hpp"
+#include "eval_features.hpp"
+
+namespace {
+
+namespace fb = featurebooster;
+namespace fs = std::filesystem;
+
+struct HpatchesOptions {
+  std::string root;
+  std::vector<std::string> methods;
+  std::string output_path;
+  std::string plot_path;
+  int max_num_features = 0;
+  std::string sift_args = ExtractionOptions().sift_args;
+  int num_threads = 0;
+};
+
+struct Sequence {
+  std::string path;
+  bool illumination = false;
+  std::vector<std::string> images;            // images[0] is the reference "1.*"
+  std::vector<Eigen::Matrix3d> homographies;  // H_1_k for images[1..]
+};
+
+std::string find_image(const fs::path& dir, int k) {
+  for (const char* ext : {".ppm", ".png", ".jpg", ".jpeg"}) {
+    if (fs::exists(dir / (std::to_string(k) + ext))) return std::to_string(k) + ext;
+  }
+  return "";
+}
+
+std::vector<Sequence> read_sequences(const std::string& root) {
+  std::vector<Sequence> out;
+  std::vector<fs::path> dirs;
+  for (const auto& e : fs::directory_iterator(root)) {
+    const std::string n = e.path().filename().string();
+    if (e.is_directory() && (n.rfind("i_", 0) == 0 || n.rfind("v_", 0) == 0))
+      dirs.push_back(e.path());
+  }
+  std::sort(dirs.begin(), dirs.end());
+  for (const auto& d : dirs) {
+    Sequence s;
+    s.path = d.string();
+    s.illumination = d.filename().string()[0] == 'i';
+    s.images.push_back(find_image(d, 1));
+    if (s.images[0].empty()) throw fb::Error(s.path + ": no reference image 1.ppm/.png/.jpg");
+    for (int k = 2;; ++k) {
+      const std::string image = find_image(d, k);
+      if (image.empty()) break;
+      s.images.push_back(image);
+      s.homographies.push_back(fb::read_homography((d / ("H_1_" + std::to_string(k))).string()));
+    }
+    if (s.images.size() < 2) throw fb::Error(s.path + ": needs at least images 1 and 2");
+    out.push_back(std::move(s));
+  }
+  if (out.empty())
+    throw fb::Error("'" + root + "' holds no HPatches sequences (folders i_* or v_*)");
+  return out;
+}
+
+struct Tally {
+  std::vector<double> sums = std::vector<double>(10, 0.0);
+  int pairs = 0;
+  nlohmann::json mean() const {
+    if (pairs == 0) return nlohmann::json::array();
+    nlohmann::json a = nlohmann::json::array();
+    for (double s : sums) a.push_back(s / pairs);
+    return a;
+  }
+  void add(const std::vector<double>& acc) {
+    for (std::size_t i = 0; i < sums.size(); ++i) sums[i] += acc[i];
+    ++pairs;
+  }
+};
+
+std::vector<double> as_vector(const nlohmann::json& a) {
+  std::vector<double> v;
+  for (const auto& x : a) v.push_back(x.get<double>());
+  return v;
+}
+
+void run_hpatches(const HpatchesOptions& o) {
+  const auto start = std::chrono::steady_clock::now();
+  const std::vector<Sequence> sequences = read_sequences(o.root);
+  std::vector<EvalMethod> methods;
+  for (const auto& m : o.methods) methods.emplace_back(m);  // bad names fail before extracting
+  ExtractionOptions x;
+  if (o.max_num_features > 0) x.max_num_features = o.max_num_features;
+  x.sift_args = o.sift_args;
+  x.num_threads = o.num_threads;
+  x.work_dir =
+      (fs::temp_directory_path() / ("colmap_boost_eval_" + std::to_string(::getpid()))).string();
+  SiftCache sift(x);
+  const std::vector<double> thresholds = fb::mma_thresholds();
+  fb::MatchOptions mutual;
+  mutual.cross_check = true;  // the protocol: mutual nearest neighbours, no ratio test
+
+  nlohmann::json results = {{"thresholds", {1, 2, 3, 4, 5, 6, 7, 8, 9, 10}},
+                            {"methods", nlohmann::json::object()}};
+  std::vector<fb::MmaCurves> curves;
+  for (const EvalMethod& method : methods) {
+    Tally all, illumination, viewpoint;
+    double features = 0, matches = 0;
+    int images = 0;
+    for (std::size_t s = 0; s < sequences.size(); ++s) {
+      const Sequence& seq = sequences[s];
+      if (method.feature() != "orb") sift.extract(seq.path, seq.images);
+      const EvalFeatures reference = method.features(seq.path, seq.images[0], sift);
+      features += static_cast<double>(reference.keypoints.rows());
+      ++images;
+      for (std::size_t k = 1; k < seq.images.size(); ++k) {
+        const EvalFeatures other = method.features(seq.path, seq.images[k], sift);
+        features += static_cast<double>(other.keypoints.rows());
+        ++images;
+        const fb::MatchList m = match_features(reference, other, mutual);
+        matches += static_cast<double>(m.size());
+        const std::vector<double> acc = fb::match_accuracy(reference.keypoints, other.keypoints, m,
+                                                           seq.homographies[k - 1], thresholds);
+        all.add(acc);
+        (seq.illumination ? illumination : viewpoint).add(acc);
+      }
+      std::cerr << "eval_hpatches: " << method.name() << ": " << s + 1 << " / " << sequences.size()
+                << " sequences\n";
+    }
+    nlohmann::json r = {{"num_features", features / images},
+                        {"num_matches", matches / all.pairs},
+                        {"mma",
+                         {{"all", all.mean()},
+                          {"illumination", illumination.mean()},
+                          {"viewpoint", viewpoint.mean()}}}};
+    results["methods"][method.name()] = r;
+    curves.push_back({method.label(), as_vector(r["mma"]["all"]),
+                      as_vector(r["mma"]["illumination"]), as_vector(r["mma"]["viewpoint"])});
+  }
+  fs::remove_all(x.work_dir);
+
+  const std::string tmp = o.output_path + ".tmp";
+  {
+    std::ofstream out(tmp);
+    out << results.dump(2) << '\n';
+    if (!out) throw fb::Error("cannot write '" + o.output_path + "'");
+  }
+  fs::rename(tmp, o.output_path);
+  if (!o.plot_path.empty()) fb::write_png(o.plot_path, fb::plot_mma_curves(thresholds, curves));
+
+  std::cout << std::left << std::setw(28) << "method" << std::right << std::setw(10) << "features"
+            << std::setw(10) << "matches" << std::setw(8) << "MMA@1" << std::setw(8) << "MMA@3"
+            << std::setw(8) << "MMA@5" << std::setw(8) << "MMA@10" << '\n';
+  for (std::size_t i = 0; i < curves.size(); ++i) {
+    const fb::MmaCurves& c = curves[i];
+    const auto& r = results["methods"][methods[i].name()];
+    std::cout << std::left << std::setw(28) << c.method << std::right << std::fixed
+              << std::setprecision(1) << std::setw(10) << r["num_features"].get<double>()
+              << std::setw(10) << r["num_matches"].get<double>() << std::setprecision(3);
+    for (int t : {0, 2, 4, 9}) std::cout << std::setw(8) << c.all[static_cast<std::size_t>(t)];
+    std::cout << '\n';
+  }
+  std::cout << "results: " << o.output_path << " ("
+            << std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count()
+            << " s)\n";
+}
+
+}  // namespace
+
+void add_eval_hpatches_command(CLI::App& app) {
+  auto o = std::make_shared<HpatchesOptions>();
+  CLI::App* cmd = app.add_subcommand(
+      "eval_hpatches",
+      "Mean matching accuracy at 1..10 px on HPatches-layout sequences (D2-Net protocol)");
+  cmd->add_option("--root", o->root, "Folder of sequences i_* and v_* (images 1..N, H_1_k)")
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  cmd->add_option("--method", o->methods, "sift, rootsift, orb or a model (repeatable)")
+      ->required();
+  cmd->add_option("--output_path", o->output_path, "Results JSON")->required();
+  cmd->add_option("--plot_path", o->plot_path, "MMA curves as PNG");
+  cmd->add_option("--max_num_features", o->max_num_features,
+                  "Features per image (0: extractor default)")
+      ->capture_default_str();
+  cmd->add_option("--sift_args", o->sift_args, "Options passed to colmap feature_extractor")
+      ->capture_default_str();
+  cmd->add_option("--num_threads", o->num_threads, "Threads (0: one per core)")
+      ->capture_default_str();
+  cmd->callback([o] { run_hpatches(*o); });
+}

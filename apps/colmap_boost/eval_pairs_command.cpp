@@ -1,0 +1,137 @@
+#include <unistd.h>
+
+#include <chrono>
+#include <featurebooster/error.hpp>
+#include <featurebooster/evaluation.hpp>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <set>
+
+#include "commands.hpp"
+#include "eval_features.hpp"
+
+namespace {
+
+namespace fb = featurebooster;
+namespace fs = std::filesystem;
+
+struct PairsOptions {
+  std::string pairs_path;
+  std::string image_path;
+  std::vector<std::string> methods;
+  std::string output_path;
+  int max_num_features = 0;
+  std::string sift_args = ExtractionOptions().sift_args;
+  double ransac_threshold_px = 0.5;
+  int num_threads = 0;
+};
+
+Eigen::MatrixX2d matched_points(const EvalFeatures& f, const fb::MatchList& m, int side) {
+  Eigen::MatrixX2d p(static_cast<Eigen::Index>(m.size()), 2);
+  for (std::size_t i = 0; i < m.size(); ++i) {
+    const auto k = static_cast<Eigen::Index>(m[i][static_cast<std::size_t>(side)]);
+    p.row(static_cast<Eigen::Index>(i)) << f.keypoints(k, 0), f.keypoints(k, 1);
+  }
+  return p;
+}
+
+void run_pairs(const PairsOptions& o) {
+  const auto start = std::chrono::steady_clock::now();
+  const std::vector<fb::PosePair> pairs = fb::read_pose_pairs(o.pairs_path);
+  if (pairs.empty()) throw fb::Error("'" + o.pairs_path + "' lists no pairs");
+  std::set<std::string> names;
+  for (const auto& p : pairs) {
+    if (p.rotation0 != 0 || p.rotation1 != 0) {
+      throw fb::Error(p.name0 + " " + p.name1 +
+                      ": rotated pairs (rot0/rot1 != 0) are not supported");
+    }
+    names.insert(p.name0);
+    names.insert(p.name1);
+  }
+  std::vector<EvalMethod> methods;
+  for (const auto& m : o.methods) methods.emplace_back(m);
+  ExtractionOptions x;
+  if (o.max_num_features > 0) x.max_num_features = o.max_num_features;
+  x.sift_args = o.sift_args;
+  x.num_threads = o.num_threads;
+  x.work_dir =
+      (fs::temp_directory_path() / ("colmap_boost_pairs_" + std::to_string(::getpid()))).string();
+  SiftCache sift(x);
+  const std::vector<double> thresholds = {5, 10, 20};
+
+  nlohmann::json results = {{"methods", nlohmann::json::object()}};
+  std::cout << std::left << std::setw(28) << "method" << std::right << std::setw(8) << "AUC@5"
+            << std::setw(8) << "AUC@10" << std::setw(8) << "AUC@20" << std::setw(10) << "matches"
+            << std::setw(10) << "inliers" << '\n';
+  for (const EvalMethod& method : methods) {
+    if (method.feature() != "orb") sift.extract(o.image_path, {names.begin(), names.end()});
+    std::map<std::string, EvalFeatures> features;
+    for (const auto& n : names) features[n] = method.features(o.image_path, n, sift);
+    const fb::MatchOptions options = method.default_match_options();
+    std::vector<double> errors;
+    double matches = 0, inliers = 0;
+    for (const auto& p : pairs) {
+      const EvalFeatures& f0 = features.at(p.name0);
+      const EvalFeatures& f1 = features.at(p.name1);
+      const fb::MatchList m = match_features(f0, f1, options);
+      const fb::PoseEstimate est = fb::estimate_relative_pose(
+          matched_points(f0, m, 0), matched_points(f1, m, 1), p.K0, p.K1, o.ransac_threshold_px);
+      errors.push_back(est.ok ? fb::relative_pose_error(p.T_0to1, est.R, est.t).max() : 180.0);
+      matches += static_cast<double>(m.size());
+      inliers += est.num_inliers;
+    }
+    const std::vector<double> auc = fb::pose_auc(errors, thresholds);
+    const double n = static_cast<double>(pairs.size());
+    results["methods"][method.name()] = {{"auc", {{"5", auc[0]}, {"10", auc[1]}, {"20", auc[2]}}},
+                                         {"num_matches", matches / n},
+                                         {"num_inliers", inliers / n}};
+    std::cout << std::left << std::setw(28) << method.name() << std::right << std::fixed
+              << std::setprecision(3) << std::setw(8) << auc[0] << std::setw(8) << auc[1]
+              << std::setw(8) << auc[2] << std::setprecision(1) << std::setw(10) << matches / n
+              << std::setw(10) << inliers / n << '\n';
+  }
+  fs::remove_all(x.work_dir);
+  const std::string tmp = o.output_path + ".tmp";
+  {
+    std::ofstream out(tmp);
+    out << results.dump(2) << '\n';
+    if (!out) throw fb::Error("cannot write '" + o.output_path + "'");
+  }
+  fs::rename(tmp, o.output_path);
+  std::cout << "results: " << o.output_path << " ("
+            << std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count()
+            << " s)\n";
+}
+
+}  // namespace
+
+void add_eval_pairs_command(CLI::App& app) {
+  auto o = std::make_shared<PairsOptions>();
+  CLI::App* cmd = app.add_subcommand(
+      "eval_pairs",
+      "Relative pose AUC at 5/10/20 degrees on pairs with ground truth (SuperGlue format)");
+  cmd->add_option("--pairs_path", o->pairs_path,
+                  "name0 name1 rot0 rot1 K0(9) K1(9) T_0to1(16) per line")
+      ->required()
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--image_path", o->image_path, "Folder of the images")
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  cmd->add_option("--method", o->methods, "sift, rootsift, orb or a model (repeatable)")
+      ->required();
+  cmd->add_option("--output_path", o->output_path, "Results JSON")->required();
+  cmd->add_option("--max_num_features", o->max_num_features,
+                  "Features per image (0: extractor default)")
+      ->capture_default_str();
+  cmd->add_option("--sift_args", o->sift_args, "Options passed to colmap feature_extractor")
+      ->capture_default_str();
+  cmd->add_option("--ransac_threshold", o->ransac_threshold_px,
+                  "Essential-matrix RANSAC threshold in pixels")
+      ->capture_default_str();
+  cmd->add_option("--num_threads", o->num_threads, "Threads (0: one per core)")
+      ->capture_default_str();
+  cmd->callback([o] { run_pairs(*o); });
+}
