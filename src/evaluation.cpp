@@ -79,9 +79,10 @@ std::vector<PosePair> read_pose_pairs(const std::string& path) {
                   "(K0, K1, T_0to1), got " +
                   std::to_string(values.size()));
     }
-    for (int i = 0; i < 9; ++i) p.K0(i / 3, i % 3) = values[static_cast<std::size_t>(i)];
-    for (int i = 0; i < 9; ++i) p.K1(i / 3, i % 3) = values[static_cast<std::size_t>(9 + i)];
-    for (int i = 0; i < 16; ++i) p.T_0to1(i / 4, i % 4) = values[static_cast<std::size_t>(18 + i)];
+    // Row-major blocks: K0 = values[0..8], K1 = values[9..17], T_0to1 = values[18..33].
+    p.K0 = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(values.data());
+    p.K1 = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(values.data() + 9);
+    p.T_0to1 = Eigen::Map<const Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(values.data() + 18);
     pairs.push_back(p);
   }
   return pairs;

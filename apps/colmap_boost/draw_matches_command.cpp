@@ -72,6 +72,7 @@ void run_draw(DrawOptions o) {
                                  pose->K1);
     limit = 5e-4;
   }
+  correct.reserve(errors.size());
   for (double e : errors) correct.push_back(e <= limit ? 1 : 0);
   const auto num_correct = std::count(correct.begin(), correct.end(), 1);
   std::ostringstream caption;

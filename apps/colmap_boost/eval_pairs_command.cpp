@@ -88,7 +88,7 @@ void run_pairs(const PairsOptions& o) {
     results["methods"][method.name()] = {{"auc", {{"5", auc[0]}, {"10", auc[1]}, {"20", auc[2]}}},
                                          {"num_matches", matches / n},
                                          {"num_inliers", inliers / n}};
-    std::cout << std::left << std::setw(28) << method.name() << std::right << std::fixed
+    std::cout << std::left << std::setw(28) << method.label() << std::right << std::fixed
               << std::setprecision(3) << std::setw(8) << auc[0] << std::setw(8) << auc[1]
               << std::setw(8) << auc[2] << std::setprecision(1) << std::setw(10) << matches / n
               << std::setw(10) << inliers / n << '\n';
