@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "commands.hpp"
+#include "json_output.hpp"
 
 namespace {
 
@@ -92,14 +93,10 @@ void run_bench(const BenchOptions& o) {
          {"bit_agreement", booster.config().binary ? nlohmann::json(1.0) : nlohmann::json()}});
   }
   if (!o.output_path.empty()) {
-    std::ofstream out(o.output_path);
-    out << nlohmann::json{{"model", booster.config().name},
-                          {"threads", 1},
-                          {"weights", weights},
-                          {"results", results}}
-               .dump(2)
-        << '\n';
-    if (!out) throw fb::Error("cannot write '" + o.output_path + "'");
+    write_json_file(o.output_path, nlohmann::json{{"model", booster.config().name},
+                                                  {"threads", 1},
+                                                  {"weights", weights},
+                                                  {"results", results}});
   }
 }
 

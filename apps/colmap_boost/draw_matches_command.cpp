@@ -1,5 +1,3 @@
-#include <unistd.h>
-
 #include <featurebooster/error.hpp>
 #include <featurebooster/evaluation.hpp>
 #include <featurebooster/plots.hpp>
@@ -10,6 +8,7 @@
 
 #include "commands.hpp"
 #include "eval_features.hpp"
+#include "json_output.hpp"
 
 namespace {
 
@@ -23,7 +22,7 @@ struct DrawOptions {
   std::string method;
   std::string output_path;
   double threshold = 3.0;
-  int max_num_features = 0;
+  ExtractionCli extraction;
 };
 
 Eigen::MatrixX2d points_of(const EvalFeatures& f, const fb::MatchList& m, std::size_t side) {
@@ -50,15 +49,10 @@ void run_draw(DrawOptions o) {
         "give --image_path1 and --image_path2, or --pairs_path, --image_path and --pair_index");
   }
   const EvalMethod method(o.method);
-  ExtractionOptions x;
-  if (o.max_num_features > 0) x.max_num_features = o.max_num_features;
-  x.work_dir =
-      (fs::temp_directory_path() / ("colmap_boost_draw_" + std::to_string(::getpid()))).string();
-  SiftCache sift(x);
+  SiftCache sift(extraction_options(o.extraction));
   const fs::path a(o.image_path1), b(o.image_path2);
   const EvalFeatures f1 = method.features(a.parent_path().string(), a.filename().string(), sift);
   const EvalFeatures f2 = method.features(b.parent_path().string(), b.filename().string(), sift);
-  fs::remove_all(x.work_dir);
   const fb::MatchList m = match_features(f1, f2, method.default_match_options());
 
   std::vector<int> correct;
@@ -107,8 +101,6 @@ void add_draw_matches_command(CLI::App& app) {
   cmd->add_option("--threshold", o->threshold,
                   "Correct below this reprojection error (px, with a homography)")
       ->capture_default_str();
-  cmd->add_option("--max_num_features", o->max_num_features,
-                  "Features per image (0: extractor default)")
-      ->capture_default_str();
+  add_extraction_options(cmd, o->extraction);
   cmd->callback([o] { run_draw(*o); });
 }

@@ -1,5 +1,7 @@
 #include "eval_features.hpp"
 
+#include <unistd.h>
+
 #include <featurebooster/colmap_database.hpp>
 #include <featurebooster/error.hpp>
 #include <featurebooster/geometry.hpp>
@@ -10,6 +12,31 @@
 
 namespace fb = featurebooster;
 namespace fs = std::filesystem;
+
+void add_extraction_options(CLI::App* cmd, ExtractionCli& o) {
+  cmd->add_option("--max_num_features", o.max_num_features,
+                  "Features per image (0: extractor default)")
+      ->capture_default_str();
+  cmd->add_option("--sift_args", o.sift_args, "Options passed to colmap feature_extractor")
+      ->capture_default_str();
+  cmd->add_option("--num_threads", o.num_threads, "Threads (0: one per core)")
+      ->capture_default_str();
+}
+
+ExtractionOptions extraction_options(const ExtractionCli& o) {
+  ExtractionOptions x;
+  if (o.max_num_features > 0) x.max_num_features = o.max_num_features;
+  x.sift_args = o.sift_args;
+  x.num_threads = o.num_threads;
+  x.work_dir =
+      (fs::temp_directory_path() / ("colmap_boost_eval_" + std::to_string(::getpid()))).string();
+  return x;
+}
+
+SiftCache::~SiftCache() {
+  std::error_code ec;
+  fs::remove_all(options_.work_dir, ec);
+}
 
 SiftCache::SiftCache(ExtractionOptions options) : options_(std::move(options)) {
   fs::create_directories(options_.work_dir);

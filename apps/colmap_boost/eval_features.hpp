@@ -1,5 +1,6 @@
 #pragma once
 
+#include <CLI/CLI.hpp>
 #include <featurebooster/booster.hpp>
 #include <featurebooster/colmap_steps.hpp>
 #include <map>
@@ -23,11 +24,24 @@ struct ExtractionOptions {
   int num_threads = 0;
 };
 
+// The extraction options every evaluation verb offers.
+struct ExtractionCli {
+  int max_num_features = 0;
+  std::string sift_args = ExtractionOptions().sift_args;
+  int num_threads = 0;
+};
+void add_extraction_options(CLI::App* cmd, ExtractionCli& options);
+// With a fresh scratch folder (removed by the SiftCache that uses it).
+ExtractionOptions extraction_options(const ExtractionCli& options);
+
 // COLMAP SIFT of images, extracted by the real `colmap feature_extractor` once per image and
 // shared by every method that needs SIFT.
 class SiftCache {
  public:
   explicit SiftCache(ExtractionOptions options);
+  ~SiftCache();
+  SiftCache(const SiftCache&) = delete;
+  SiftCache& operator=(const SiftCache&) = delete;
   struct Raw {
     featurebooster::RowMatrixXf keypoints;  // as COLMAP stores them
     featurebooster::RowMatrixXu8 descriptors;

@@ -1,5 +1,3 @@
-#include <unistd.h>
-
 #include <chrono>
 #include <featurebooster/error.hpp>
 #include <featurebooster/evaluation.hpp>
@@ -12,6 +10,7 @@
 
 #include "commands.hpp"
 #include "eval_features.hpp"
+#include "json_output.hpp"
 
 namespace {
 
@@ -23,9 +22,7 @@ struct HpatchesOptions {
   std::vector<std::string> methods;
   std::string output_path;
   std::string plot_path;
-  int max_num_features = 0;
-  std::string sift_args = ExtractionOptions().sift_args;
-  int num_threads = 0;
+  ExtractionCli extraction;
 };
 
 struct Sequence {
@@ -97,13 +94,7 @@ void run_hpatches(const HpatchesOptions& o) {
   const std::vector<Sequence> sequences = read_sequences(o.root);
   std::vector<EvalMethod> methods;
   for (const auto& m : o.methods) methods.emplace_back(m);  // bad names fail before extracting
-  ExtractionOptions x;
-  if (o.max_num_features > 0) x.max_num_features = o.max_num_features;
-  x.sift_args = o.sift_args;
-  x.num_threads = o.num_threads;
-  x.work_dir =
-      (fs::temp_directory_path() / ("colmap_boost_eval_" + std::to_string(::getpid()))).string();
-  SiftCache sift(x);
+  SiftCache sift(extraction_options(o.extraction));
   const std::vector<double> thresholds = fb::mma_thresholds();
   fb::MatchOptions mutual;
   mutual.cross_check = true;  // the protocol: mutual nearest neighbours, no ratio test
@@ -145,15 +136,7 @@ void run_hpatches(const HpatchesOptions& o) {
     curves.push_back({method.label(), as_vector(r["mma"]["all"]),
                       as_vector(r["mma"]["illumination"]), as_vector(r["mma"]["viewpoint"])});
   }
-  fs::remove_all(x.work_dir);
-
-  const std::string tmp = o.output_path + ".tmp";
-  {
-    std::ofstream out(tmp);
-    out << results.dump(2) << '\n';
-    if (!out) throw fb::Error("cannot write '" + o.output_path + "'");
-  }
-  fs::rename(tmp, o.output_path);
+  write_json_file(o.output_path, results);
   if (!o.plot_path.empty()) fb::write_png(o.plot_path, fb::plot_mma_curves(thresholds, curves));
 
   std::cout << std::left << std::setw(28) << "method" << std::right << std::setw(10) << "features"
@@ -187,12 +170,6 @@ void add_eval_hpatches_command(CLI::App& app) {
       ->required();
   cmd->add_option("--output_path", o->output_path, "Results JSON")->required();
   cmd->add_option("--plot_path", o->plot_path, "MMA curves as PNG");
-  cmd->add_option("--max_num_features", o->max_num_features,
-                  "Features per image (0: extractor default)")
-      ->capture_default_str();
-  cmd->add_option("--sift_args", o->sift_args, "Options passed to colmap feature_extractor")
-      ->capture_default_str();
-  cmd->add_option("--num_threads", o->num_threads, "Threads (0: one per core)")
-      ->capture_default_str();
+  add_extraction_options(cmd, o->extraction);
   cmd->callback([o] { run_hpatches(*o); });
 }

@@ -1,5 +1,3 @@
-#include <unistd.h>
-
 #include <chrono>
 #include <featurebooster/error.hpp>
 #include <featurebooster/evaluation.hpp>
@@ -12,6 +10,7 @@
 
 #include "commands.hpp"
 #include "eval_features.hpp"
+#include "json_output.hpp"
 
 namespace {
 
@@ -23,10 +22,8 @@ struct PairsOptions {
   std::string image_path;
   std::vector<std::string> methods;
   std::string output_path;
-  int max_num_features = 0;
-  std::string sift_args = ExtractionOptions().sift_args;
+  ExtractionCli extraction;
   double ransac_threshold_px = 0.5;
-  int num_threads = 0;
 };
 
 Eigen::MatrixX2d matched_points(const EvalFeatures& f, const fb::MatchList& m, int side) {
@@ -53,13 +50,7 @@ void run_pairs(const PairsOptions& o) {
   }
   std::vector<EvalMethod> methods;
   for (const auto& m : o.methods) methods.emplace_back(m);
-  ExtractionOptions x;
-  if (o.max_num_features > 0) x.max_num_features = o.max_num_features;
-  x.sift_args = o.sift_args;
-  x.num_threads = o.num_threads;
-  x.work_dir =
-      (fs::temp_directory_path() / ("colmap_boost_pairs_" + std::to_string(::getpid()))).string();
-  SiftCache sift(x);
+  SiftCache sift(extraction_options(o.extraction));
   const std::vector<double> thresholds = {5, 10, 20};
 
   nlohmann::json results = {{"methods", nlohmann::json::object()}};
@@ -93,14 +84,7 @@ void run_pairs(const PairsOptions& o) {
               << std::setw(8) << auc[2] << std::setprecision(1) << std::setw(10) << matches / n
               << std::setw(10) << inliers / n << '\n';
   }
-  fs::remove_all(x.work_dir);
-  const std::string tmp = o.output_path + ".tmp";
-  {
-    std::ofstream out(tmp);
-    out << results.dump(2) << '\n';
-    if (!out) throw fb::Error("cannot write '" + o.output_path + "'");
-  }
-  fs::rename(tmp, o.output_path);
+  write_json_file(o.output_path, results);
   std::cout << "results: " << o.output_path << " ("
             << std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count()
             << " s)\n";
@@ -123,15 +107,9 @@ void add_eval_pairs_command(CLI::App& app) {
   cmd->add_option("--method", o->methods, "sift, rootsift, orb or a model (repeatable)")
       ->required();
   cmd->add_option("--output_path", o->output_path, "Results JSON")->required();
-  cmd->add_option("--max_num_features", o->max_num_features,
-                  "Features per image (0: extractor default)")
-      ->capture_default_str();
-  cmd->add_option("--sift_args", o->sift_args, "Options passed to colmap feature_extractor")
-      ->capture_default_str();
   cmd->add_option("--ransac_threshold", o->ransac_threshold_px,
                   "Essential-matrix RANSAC threshold in pixels")
       ->capture_default_str();
-  cmd->add_option("--num_threads", o->num_threads, "Threads (0: one per core)")
-      ->capture_default_str();
+  add_extraction_options(cmd, o->extraction);
   cmd->callback([o] { run_pairs(*o); });
 }

@@ -9,6 +9,7 @@
 #include "cli_progress.hpp"
 #include "colmap_runner.hpp"
 #include "commands.hpp"
+#include "json_output.hpp"
 
 namespace {
 
@@ -154,12 +155,7 @@ void run_pipeline(const PipelineOptions& o) {
   best["method"] = method;
 
   const std::string stats = o.output_path.empty() ? (w / "stats.json").string() : o.output_path;
-  {
-    std::ofstream out(stats + ".tmp");
-    out << best.dump(2) << '\n';
-    if (!out) throw fb::Error("cannot write '" + stats + "'");
-  }
-  fs::rename(stats + ".tmp", stats);
+  write_json_file(stats, best);
   print_row(method, best);
   std::cout << "statistics: " << stats << '\n';
 }
