@@ -13,6 +13,7 @@ set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
 
 option(FEATUREBOOSTER_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(FEATUREBOOSTER_WERROR "Treat compiler warnings as errors" OFF)
+option(FEATUREBOOSTER_WITH_TORCH "Build the LibTorch trainer when LibTorch is found" ON)
 option(FEATUREBOOSTER_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
 
 include(GNUInstallDirs)
@@ -39,6 +40,15 @@ endif()
 set(FEATUREBOOSTER_MODEL_DIR "${CMAKE_INSTALL_FULL_DATADIR}/featurebooster/models")
 
 add_subdirectory(src)
+if(FEATUREBOOSTER_WITH_TORCH)
+  find_package(Torch QUIET)
+  if(Torch_FOUND)
+    message(STATUS "LibTorch found: building the trainer's model")
+    add_subdirectory(src/torch)
+  else()
+    message(STATUS "LibTorch not found: the trainer is not built")
+  endif()
+endif()
 add_subdirectory(apps)
 
 if(FEATUREBOOSTER_BUILD_TESTS)

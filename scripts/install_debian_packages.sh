@@ -6,6 +6,7 @@ packages=(
   libeigen3-dev libopencv-dev nlohmann-json3-dev libcli11-dev zlib1g-dev
   libsqlite3-dev libgtest-dev
   colmap
+  libtorch-dev libopenblas0-pthread
   clang-format clang-tidy
 )
 export DEBIAN_FRONTEND=noninteractive

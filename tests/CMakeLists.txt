@@ -46,3 +46,10 @@ add_test(NAME PackageConfig.FindPackageFromAnotherProject
           -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/consumer
           -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/tmp/consumer
           -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer_test.cmake)
+
+# The trainer's model and loss, when LibTorch is found.
+if(TARGET featurebooster_torch)
+  add_executable(test_torch test_torch.cpp)
+  target_link_libraries(test_torch PRIVATE featurebooster_test_support featurebooster_torch GTest::gtest_main)
+  gtest_discover_tests(test_torch DISCOVERY_TIMEOUT 120)
+endif()

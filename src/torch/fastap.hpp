@@ -1,0 +1,29 @@
+#pragma once
+
+#include <torch/torch.h>
+
+namespace featurebooster {
+
+// FastAP (Cakir et al., CVPR 2019): average precision approximated with a soft histogram of
+// distances, differentiable in the distances.
+// distances: Q x M in [0, max_distance]; labels: Q x M with 1 (positive), 0 (negative) and -1
+// (ignored). Returns the AP of each query (Q) and a mask of the queries that have a positive.
+struct FastApResult {
+  torch::Tensor ap;
+  torch::Tensor valid;
+};
+FastApResult fastap(const torch::Tensor& distances, const torch::Tensor& labels,
+                    double max_distance, int64_t bins = 10);
+
+// Float descriptors (unit rows): 2 - 2 a.b, in [0, 4].
+torch::Tensor float_distances(const torch::Tensor& a, const torch::Tensor& b);
+// Binary descriptors from tanh outputs: signs in the forward pass, the tanh gradient in the
+// backward pass (straight-through); (D - a.b) / 2, in [0, D].
+torch::Tensor binary_distances(const torch::Tensor& a, const torch::Tensor& b);
+
+// The paper's loss: mean (1 - AP(boosted)) + lambda * mean(max(0, AP(original) / AP(boosted) - 1))
+// over the valid queries: boosting must not do worse than the original descriptor.
+torch::Tensor booster_loss(const FastApResult& boosted, const FastApResult& original,
+                           double lambda = 10.0);
+
+}  // namespace featurebooster

@@ -1,0 +1,38 @@
+#pragma once
+
+#include <torch/torch.h>
+
+#include "featurebooster/config.hpp"
+#include "featurebooster/weights.hpp"
+
+namespace featurebooster {
+
+// The trainer's model: the same network as the native engine, in LibTorch, with the same
+// parameter names (the authors' state_dict layout), so weights move both ways unchanged.
+class TorchBoosterImpl : public torch::nn::Module {
+ public:
+  explicit TorchBoosterImpl(const ModelConfig& config);
+  // geometry N x keypoint_dim, descriptors N x descriptor_dim -> N x output_dim (after the
+  // last activation and L2 normalisation; binarisation is left to the loss).
+  torch::Tensor forward(const torch::Tensor& geometry, const torch::Tensor& descriptors);
+
+  const ModelConfig& config() const { return config_; }
+  TensorMap export_tensors() const;               // float32, for save_model()
+  void import_tensors(const TensorMap& tensors);  // shapes checked, every parameter set
+
+ private:
+  torch::Tensor attend(std::size_t layer, const torch::Tensor& x);
+  ModelConfig config_;
+  torch::nn::Sequential kenc_{nullptr}, denc_{nullptr};
+  struct Layer {
+    torch::nn::Linear query{nullptr}, key{nullptr}, value{nullptr}, proj{nullptr};
+    torch::nn::LayerNorm attn_norm{nullptr}, ffn_norm{nullptr};
+    torch::nn::Sequential ffn{nullptr};
+  };
+  std::vector<Layer> layers_;
+  torch::nn::Linear final_proj_{nullptr};
+  torch::nn::LayerNorm layer_norm_{nullptr};
+};
+TORCH_MODULE(TorchBooster);
+
+}  // namespace featurebooster

@@ -1,0 +1,146 @@
+// The trainer's LibTorch model and loss: equal to the native engine, correct gradients, learns.
+#include <torch/torch.h>
+
+#include <random>
+
+#include "fastap.hpp"
+#include "featurebooster/featurebooster.hpp"
+#include "test_support.hpp"
+#include "torch_model.hpp"
+
+namespace fb = featurebooster;
+
+namespace {
+
+fb::RowMatrixXf random_matrix(Eigen::Index rows, Eigen::Index cols, unsigned seed, float scale) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<float> dist(0.0F, scale);
+  fb::RowMatrixXf m(rows, cols);
+  for (Eigen::Index i = 0; i < m.size(); ++i) m.data()[i] = dist(rng);
+  return m;
+}
+
+torch::Tensor to_torch(const fb::RowMatrixXf& m) {
+  return torch::from_blob(const_cast<float*>(m.data()), {m.rows(), m.cols()}, torch::kFloat32)
+      .clone();
+}
+
+void expect_torch_equals_native(const fb::ModelConfig& c) {
+  torch::manual_seed(0);
+  const fb::TensorMap w = fb::random_weights(c, 5);
+  fb::TorchBooster model(c);
+  model->import_tensors(w);
+  const fb::RowMatrixXf g = random_matrix(300, c.keypoint_dim, 1, 0.5F);
+  const fb::RowMatrixXf d = random_matrix(300, c.descriptor_dim, 2, 0.2F);
+  const fb::RowMatrixXf native = fb::Booster::from_tensors(c, w).boost(g, d);
+  torch::NoGradGuard no_grad;
+  const torch::Tensor out = model->forward(to_torch(g), to_torch(d)).contiguous();
+  const fb::RowMatrixXf ours =
+      Eigen::Map<const fb::RowMatrixXf>(out.data_ptr<float>(), out.size(0), out.size(1));
+  const float diff = (ours - native).cwiseAbs().maxCoeff();
+  EXPECT_LE(diff, 1e-5F) << c.name;
+  // Export goes back to the native engine unchanged.
+  EXPECT_EQ(fb::Booster::from_tensors(c, model->export_tensors()).boost(g, d), native);
+}
+
+}  // namespace
+
+TEST(TorchModel, PublishedConfigurationsEqualTheNativeEngine) {
+  torch::set_num_threads(2);
+  for (const char* name : {"SIFT+Boost-F", "SIFT+Boost-B", "ORB+Boost-B"})
+    expect_torch_equals_native(fb::registry_model(name));
+  fb::ModelConfig mha = fb::registry_model("SIFT+Boost-F");
+  mha.attention = fb::Attention::kMultiHead;
+  mha.attentional_layers = 2;
+  expect_torch_equals_native(mha);
+}
+
+TEST(TorchModel, ParameterNamesAreTheAuthorsStateDict) {
+  fb::TorchBooster model(fb::registry_model("SIFT+Boost-F"));
+  const fb::TensorMap exported = model->export_tensors();
+  const fb::TensorMap expected = fb::random_weights(fb::registry_model("SIFT+Boost-F"), 0);
+  ASSERT_EQ(exported.size(), expected.size());
+  for (const auto& [name, t] : expected) {
+    ASSERT_EQ(exported.count(name), 1U) << name;
+    EXPECT_EQ(exported.at(name).shape, t.shape) << name;
+  }
+  fb::TensorMap wrong = expected;
+  wrong.erase("final_proj.bias");
+  EXPECT_THROW(model->import_tensors(wrong), fb::Error);
+}
+
+TEST(FastAp, PerfectAndReversedRankingsGiveKnownAp) {
+  // Two positives at distance 0, two negatives at the far end: AP 1. Reversed: low AP.
+  const torch::Tensor labels = torch::tensor({{1, 1, 0, 0}});
+  const auto perfect =
+      fb::fastap(torch::tensor({{0.0, 0.0, 4.0, 4.0}}, torch::kFloat64), labels, 4.0);
+  EXPECT_NEAR(perfect.ap.item<double>(), 1.0, 1e-9);
+  const auto reversed =
+      fb::fastap(torch::tensor({{4.0, 4.0, 0.0, 0.0}}, torch::kFloat64), labels, 4.0);
+  EXPECT_NEAR(reversed.ap.item<double>(), 0.5, 1e-9);  // both positives ranked after both negatives
+  const auto none =
+      fb::fastap(torch::tensor({{1.0, 2.0}}, torch::kFloat64), torch::tensor({{0, -1}}), 4.0);
+  EXPECT_FALSE(none.valid.item<bool>());
+}
+
+TEST(FastAp, GradientMatchesFiniteDifferences) {
+  torch::manual_seed(3);
+  const torch::Tensor d0 = torch::rand({3, 12}, torch::kFloat64) * 3.9 + 0.05;
+  torch::Tensor labels = torch::randint(0, 2, {3, 12});
+  labels.index_put_({torch::indexing::Slice(), 0}, 1);
+  labels.index_put_({0, 5}, -1);
+  const torch::Tensor original = fb::fastap(d0 + 0.3, labels, 4.0).ap.detach();
+  auto loss_of = [&](const torch::Tensor& d) {
+    fb::FastApResult o{original, torch::ones({3}, torch::kBool)};
+    return fb::booster_loss(fb::fastap(d, labels, 4.0), o, 10.0);
+  };
+  torch::Tensor d = d0.clone().requires_grad_(true);
+  loss_of(d).backward();
+  const torch::Tensor analytic = d.grad();
+  const double eps = 1e-6;
+  double worst = 0.0;
+  for (int64_t i = 0; i < d0.numel(); ++i) {
+    torch::Tensor plus = d0.clone(), minus = d0.clone();
+    plus.view(-1)[i] += eps;
+    minus.view(-1)[i] -= eps;
+    const double numeric =
+        (loss_of(plus).item<double>() - loss_of(minus).item<double>()) / (2 * eps);
+    worst = std::max(worst, std::abs(numeric - analytic.view(-1)[i].item<double>()));
+  }
+  EXPECT_LT(worst, 1e-5);
+  EXPECT_GT(analytic.abs().sum().item<double>(), 0.0);
+}
+
+TEST(TorchTraining, TinyRunOverfitsAFixedPair) {
+  torch::manual_seed(0);
+  torch::set_num_threads(2);
+  fb::ModelConfig c = fb::registry_model("SIFT+Boost-F");
+  c.attentional_layers = 1;
+  fb::TorchBooster model(c);
+  model->import_tensors(fb::random_weights(c, 1));
+  // A pair: image 2 sees image 1's keypoints with noisy, distorted descriptors.
+  const int64_t n = 48;
+  const torch::Tensor g1 = torch::rand({n, 4}) - 0.5;
+  const torch::Tensor g2 = g1 + 0.01 * torch::randn({n, 4});
+  const torch::Tensor d1 = torch::nn::functional::normalize(
+      torch::rand({n, 128}), torch::nn::functional::NormalizeFuncOptions().dim(1));
+  const torch::Tensor d2 = torch::nn::functional::normalize(
+      d1 + 0.06 * torch::randn({n, 128}), torch::nn::functional::NormalizeFuncOptions().dim(1));
+  const torch::Tensor labels = torch::eye(n, torch::kLong);
+  const auto original = fb::fastap(fb::float_distances(d1, d2), labels, 4.0);
+  torch::optim::AdamW optimiser(model->parameters(), torch::optim::AdamWOptions(1e-3));
+  double first = 0.0, last = 0.0;
+  for (int step = 0; step < 30; ++step) {
+    const torch::Tensor loss = fb::booster_loss(
+        fb::fastap(fb::float_distances(model->forward(g1, d1), model->forward(g2, d2)), labels,
+                   4.0),
+        original);
+    optimiser.zero_grad();
+    loss.backward();
+    optimiser.step();
+    if (step == 0) first = loss.item<double>();
+    last = loss.item<double>();
+  }
+  std::cout << "[ train ] loss " << first << " -> " << last << '\n';
+  EXPECT_LT(last, 0.5 * first);
+}
