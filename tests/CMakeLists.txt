@@ -53,3 +53,13 @@ if(TARGET featurebooster_torch)
   target_link_libraries(test_torch PRIVATE featurebooster_test_support featurebooster_torch GTest::gtest_main)
   gtest_discover_tests(test_torch DISCOVERY_TIMEOUT 120)
 endif()
+
+# The trainer end to end on ORB (no colmap needed): a fixed seed gives the same weights, and a
+# resumed run ends where an uninterrupted one does.
+if(TARGET featurebooster_train)
+  add_test(NAME Trainer.SeedAndResumeAreReproducible
+    COMMAND ${CMAKE_COMMAND} -DTRAIN=$<TARGET_FILE:featurebooster_train>
+            -DIMAGES=${PROJECT_SOURCE_DIR}/examples/scene
+            -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/tmp/trainer
+            -P ${CMAKE_CURRENT_SOURCE_DIR}/run_trainer_test.cmake)
+endif()

@@ -2,7 +2,6 @@ add_executable(colmap_boost
   main.cpp
   bench_command.cpp
   boost_image_command.cpp
-  colmap_runner.cpp
   convert_command.cpp
   database_commands.cpp
   draw_matches_command.cpp
@@ -14,6 +13,6 @@ add_executable(colmap_boost
   models_command.cpp
   pipeline_command.cpp)
 target_compile_definitions(colmap_boost PRIVATE FEATUREBOOSTER_VERSION="${PROJECT_VERSION}")
-target_link_libraries(colmap_boost PRIVATE featurebooster opencv_imgcodecs opencv_imgproc
+target_link_libraries(colmap_boost PRIVATE featurebooster featurebooster_colmap_runner opencv_imgcodecs opencv_imgproc
                       CLI11::CLI11 featurebooster_warnings)
 install(TARGETS colmap_boost RUNTIME DESTINATION "${CMAKE_INSTALL_BINDIR}")

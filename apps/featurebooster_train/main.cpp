@@ -1,0 +1,322 @@
+// featurebooster_train: trains a booster for SIFT (COLMAP's, through the real colmap), ORB
+// (OpenCV) or a user's configuration of them, on homography pairs made from any image folder.
+#include <torch/torch.h>
+
+#include <CLI/CLI.hpp>
+#include <chrono>
+#include <featurebooster/colmap_database.hpp>
+#include <featurebooster/evaluation.hpp>
+#include <featurebooster/featurebooster.hpp>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <opencv2/features2d.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <random>
+
+#include "../colmap_boost/colmap_runner.hpp"
+#include "../colmap_boost/json_output.hpp"
+#include "fastap.hpp"
+#include "optimizer_state.hpp"
+#include "torch_model.hpp"
+#include "training_data.hpp"
+
+namespace fb = featurebooster;
+namespace fs = std::filesystem;
+
+// OpenBLAS's own threads fight LibTorch's (4x slower on 2 cores) and make sums
+// order-dependent; present when Debian's OpenBLAS provides libblas.so.3.
+extern "C" void openblas_set_num_threads(int) __attribute__((weak));
+
+namespace {
+
+struct TrainOptions {
+  std::string image_path, work_path, output_path;
+  std::string model_config = "SIFT+Boost-F";
+  int steps = 2000, batch_size = 16, warmup = 500, pairs_per_image = 4, max_num_features = 2048;
+  int validate_every = 200, num_threads = 0;
+  int stop_at_step = 0;  // 0: run to --steps
+  double lr = 1e-3, lambda = 10.0, validation_fraction = 0.1;
+  unsigned seed = 0;
+  bool resume = false;
+};
+
+// One image of a pair, ready for the network.
+struct View {
+  torch::Tensor geometry, descriptors;  // network inputs
+  fb::RowMatrixXf keypoints;            // pixels, centre at 0
+};
+struct Pair {
+  View first, second;
+  Eigen::Matrix3d homography;
+};
+
+View orb_view(const cv::Mat& image, const fb::ModelConfig& c, int max_features) {
+  std::vector<cv::KeyPoint> kps;
+  cv::Mat desc;
+  cv::ORB::create(max_features, 1.2F, 8)->detectAndCompute(image, cv::noArray(), kps, desc);
+  View v;
+  const fb::RowMatrixXf g =
+      fb::geometry_from_opencv(kps, c.opencv_size_divisor, image.cols, image.rows);
+  fb::RowMatrixXu8 bits(desc.rows, desc.cols);
+  for (int i = 0; i < desc.rows; ++i)
+    std::copy(desc.ptr<unsigned char>(i), desc.ptr<unsigned char>(i) + desc.cols,
+              bits.row(i).data());
+  const fb::RowMatrixXf d = fb::unpack_bits_pm1(bits);
+  v.geometry = torch::from_blob(const_cast<float*>(g.data()), {g.rows(), g.cols()}).clone();
+  v.descriptors = torch::from_blob(const_cast<float*>(d.data()), {d.rows(), d.cols()}).clone();
+  v.keypoints.resize(static_cast<Eigen::Index>(kps.size()), 2);
+  for (std::size_t i = 0; i < kps.size(); ++i)
+    v.keypoints.row(static_cast<Eigen::Index>(i)) << kps[i].pt.x, kps[i].pt.y;
+  return v;
+}
+
+View sift_view(const fb::ColmapDatabase& db, const fb::ColmapImage& im) {
+  const fb::RowMatrixXf k = db.keypoints(im.image_id);
+  const fb::DescriptorBlob blob = db.descriptors(im.image_id);
+  const fb::RowMatrixXf g = fb::geometry_from_colmap(k, im.width, im.height);
+  const fb::RowMatrixXf d = fb::sift_from_uint8(
+      Eigen::Map<const fb::RowMatrixXu8>(blob.data.data(), blob.rows, blob.cols));
+  View v;
+  v.geometry = torch::from_blob(const_cast<float*>(g.data()), {g.rows(), g.cols()}).clone();
+  v.descriptors = torch::from_blob(const_cast<float*>(d.data()), {d.rows(), d.cols()}).clone();
+  v.keypoints = k.leftCols(2).array() - 0.5F;  // COLMAP's pixel centre is at 0.5
+  return v;
+}
+
+// Makes (or reuses) the warped pairs and their features: WORK/data/NAME_k_{a,b}.png, H files.
+std::vector<Pair> prepare(const std::vector<fs::path>& images, int pairs_per_image,
+                          const std::string& tag, const TrainOptions& o, const fb::ModelConfig& c) {
+  const fs::path dir = fs::path(o.work_path) / ("data-" + tag);
+  fs::create_directories(dir);
+  std::mt19937 rng(o.seed + (tag == "val" ? 7919U : 0U));
+  std::vector<std::pair<std::string, Eigen::Matrix3d>> made;
+  for (const auto& path : images) {
+    const cv::Mat image = cv::imread(path.string(), cv::IMREAD_GRAYSCALE);
+    if (image.empty()) throw fb::Error("cannot read training image '" + path.string() + "'");
+    for (int k = 0; k < pairs_per_image; ++k) {
+      const std::string stem = path.stem().string() + "_" + std::to_string(k);
+      const fb::WarpedPair p = fb::make_warped_pair(image, fb::PairSampling{}, rng);
+      if (!fs::exists(dir / (stem + "_b.png"))) {
+        cv::imwrite((dir / (stem + "_a.png")).string(), p.first);
+        cv::imwrite((dir / (stem + "_b.png")).string(), p.second);
+      }
+      made.emplace_back(stem, p.homography);
+    }
+  }
+  std::vector<Pair> pairs;
+  if (c.feature == "orb") {
+    for (const auto& [stem, H] : made) {
+      pairs.push_back(
+          {orb_view(cv::imread((dir / (stem + "_a.png")).string(), cv::IMREAD_GRAYSCALE), c,
+                    o.max_num_features),
+           orb_view(cv::imread((dir / (stem + "_b.png")).string(), cv::IMREAD_GRAYSCALE), c,
+                    o.max_num_features),
+           H});
+    }
+    return pairs;
+  }
+  const std::string db_path = (dir / "database.db").string();
+  if (!fs::exists(db_path)) {
+    std::cerr << "train: colmap feature_extractor on " << made.size() * 2 << " " << tag
+              << " images\n";
+    run_colmap(colmap_run_logging_to((dir / "colmap.log").string()), "feature_extractor",
+               {"--database_path", db_path + ".tmp", "--image_path", dir.string(),
+                "--SiftExtraction.use_gpu", "0", "--SiftExtraction.max_num_features",
+                std::to_string(o.max_num_features), "--SiftExtraction.first_octave", "0",
+                "--SiftExtraction.peak_threshold", "0.01"});
+    fs::rename(db_path + ".tmp", db_path);
+  }
+  const fb::ColmapDatabase db(db_path, fb::ColmapDatabase::Mode::kReadOnly);
+  std::map<std::string, fb::ColmapImage> by_name;
+  for (const auto& im : db.images()) by_name[im.name] = im;
+  for (const auto& [stem, H] : made) {
+    pairs.push_back({sift_view(db, by_name.at(stem + "_a.png")),
+                     sift_view(db, by_name.at(stem + "_b.png")), H});
+  }
+  return pairs;
+}
+
+torch::Tensor distances(const torch::Tensor& a, const torch::Tensor& b, bool binary) {
+  return binary ? fb::binary_distances(a, b) : fb::float_distances(a, b);
+}
+
+torch::Tensor labels_of(const Pair& p) {
+  const Eigen::MatrixXi l =
+      fb::homography_labels(p.first.keypoints, p.second.keypoints, p.homography);
+  const Eigen::Matrix<int, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> r = l;
+  return torch::from_blob(const_cast<int*>(r.data()), {r.rows(), r.cols()}, torch::kInt32).clone();
+}
+
+// Mean matching accuracy at 3 px with mutual nearest neighbours, as eval_hpatches measures it.
+double validation_mma3(const std::vector<Pair>& pairs, fb::TorchBooster& model, bool boosted) {
+  torch::NoGradGuard no_grad;
+  const fb::ModelConfig& c = model->config();
+  fb::MatchOptions mutual;
+  mutual.cross_check = true;
+  double sum = 0.0;
+  for (const Pair& p : pairs) {
+    auto describe = [&](const View& v) {
+      torch::Tensor out = boosted ? model->forward(v.geometry, v.descriptors) : v.descriptors;
+      out = out.contiguous();
+      return fb::RowMatrixXf(
+          Eigen::Map<const fb::RowMatrixXf>(out.data_ptr<float>(), out.size(0), out.size(1)));
+    };
+    const fb::RowMatrixXf a = describe(p.first), b = describe(p.second);
+    const bool binary =
+        boosted ? c.binary : c.descriptor_input == fb::DescriptorInput::kBitsPlusMinusOne;
+    const fb::MatchList m = binary ? fb::match_binary(fb::pack_signs(a), fb::pack_signs(b), mutual)
+                                   : fb::match_float(a, b, mutual);
+    sum += fb::match_accuracy(p.first.keypoints, p.second.keypoints, m, p.homography, {3.0})[0];
+  }
+  return pairs.empty() ? 0.0 : sum / static_cast<double>(pairs.size());
+}
+
+double learning_rate(const TrainOptions& o, int step) {
+  if (step < o.warmup) return o.lr * (step + 1) / o.warmup;
+  const double progress = static_cast<double>(step - o.warmup) / std::max(1, o.steps - o.warmup);
+  return o.lr * 0.5 * (1.0 + std::cos(3.14159265358979323846 * std::min(1.0, progress)));
+}
+
+void train(const TrainOptions& o) {
+  torch::manual_seed(o.seed);
+  if (openblas_set_num_threads != nullptr) openblas_set_num_threads(1);
+  torch::set_num_threads(o.num_threads > 0 ? o.num_threads
+                                           : static_cast<int>(std::thread::hardware_concurrency()));
+  const fb::ModelConfig c = fb::resolve_config(o.model_config);
+  if (c.feature != "sift" && c.feature != "orb")
+    throw fb::Error("the trainer extracts sift or orb; '" + c.name + "' needs " + c.feature);
+  std::vector<fs::path> images;
+  for (const auto& e : fs::directory_iterator(o.image_path)) {
+    const std::string ext = e.path().extension().string();
+    if (ext == ".jpg" || ext == ".jpeg" || ext == ".png" || ext == ".JPG")
+      images.push_back(e.path());
+  }
+  std::sort(images.begin(), images.end());
+  if (images.size() < 2) throw fb::Error("'" + o.image_path + "' needs at least two images");
+  std::shuffle(images.begin(), images.end(), std::mt19937(o.seed));
+  const auto held_out = std::max<std::size_t>(
+      1, static_cast<std::size_t>(o.validation_fraction * static_cast<double>(images.size())));
+  const std::vector<fs::path> validation(images.end() - static_cast<std::ptrdiff_t>(held_out),
+                                         images.end());
+  images.resize(images.size() - held_out);
+  fs::create_directories(o.work_path);
+  std::vector<std::string> held_out_names;
+  held_out_names.reserve(validation.size());
+  for (const auto& p : validation) held_out_names.push_back(p.filename().string());
+  write_json_file((fs::path(o.work_path) / "split.json").string(),
+                  {{"validation", held_out_names}});
+  const std::vector<Pair> train_pairs = prepare(images, o.pairs_per_image, "train", o, c);
+  const std::vector<Pair> val_pairs = prepare(validation, 1, "val", o, c);
+  std::cerr << "train: " << train_pairs.size() << " training pairs, " << val_pairs.size()
+            << " validation pairs\n";
+
+  fb::TorchBooster model(c);
+  model->import_tensors(fb::random_weights(c, o.seed));
+  torch::optim::AdamW optimiser(model->parameters(), torch::optim::AdamWOptions(o.lr));
+  int start = 0;
+  const fs::path checkpoint = fs::path(o.work_path) / "checkpoint.safetensors";
+  const fs::path optimiser_state = fs::path(o.work_path) / "optimizer.safetensors";
+  const fs::path state = fs::path(o.work_path) / "state.json";
+  if (o.resume && fs::exists(state)) {
+    model->import_tensors(fb::read_safetensors(checkpoint.string()).tensors);
+    fb::load_optimizer_state(optimiser_state.string(), optimiser, model);
+    start = nlohmann::json::parse(std::ifstream(state))["step"].get<int>();
+    std::cerr << "train: resumed at step " << start << '\n';
+  }
+  const bool binary = c.binary;
+  const bool input_binary = c.descriptor_input == fb::DescriptorInput::kBitsPlusMinusOne;
+  std::cerr << "train: validation MMA@3 of the raw descriptors "
+            << validation_mma3(val_pairs, model, false) << '\n';
+  const auto t0 = std::chrono::steady_clock::now();
+  const int last = o.stop_at_step > 0 ? std::min(o.stop_at_step, o.steps) : o.steps;
+  for (int step = start; step < last; ++step) {
+    for (auto& group : optimiser.param_groups())
+      static_cast<torch::optim::AdamWOptions&>(group.options()).lr(learning_rate(o, step));
+    // The pairs of a step depend only on (seed, step): a resumed run sees what a whole one would.
+    std::mt19937 pick(o.seed * 1000003U + static_cast<unsigned>(step));
+    std::uniform_int_distribution<std::size_t> any(0, train_pairs.size() - 1);
+    optimiser.zero_grad();
+    double step_loss = 0.0;
+    for (int b = 0; b < o.batch_size; ++b) {
+      const Pair& p = train_pairs[any(pick)];
+      const torch::Tensor labels = labels_of(p);
+      const auto original =
+          fb::fastap(distances(p.first.descriptors, p.second.descriptors, input_binary), labels,
+                     input_binary ? c.descriptor_dim : 4.0);
+      const torch::Tensor a = model->forward(p.first.geometry, p.first.descriptors);
+      const torch::Tensor bb = model->forward(p.second.geometry, p.second.descriptors);
+      const auto boosted =
+          fb::fastap(distances(a, bb, binary), labels, binary ? c.output_dim : 4.0);
+      const torch::Tensor loss = fb::booster_loss(boosted, original, o.lambda) / o.batch_size;
+      loss.backward();
+      step_loss += loss.item<double>();
+    }
+    optimiser.step();
+    const int done = step + 1;
+    if (done % 10 == 0 || done == o.steps) {
+      const double seconds =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      std::cerr << "train: step " << done << " / " << o.steps << "  loss " << step_loss << "  lr "
+                << learning_rate(o, step) << "  " << (done - start) * o.batch_size / seconds
+                << " pairs/s\n";
+    }
+    if (done % o.validate_every == 0 || done == last) {
+      std::cerr << "train: step " << done << " validation MMA@3 "
+                << validation_mma3(val_pairs, model, true) << '\n';
+      fb::save_model(checkpoint.string(), c, model->export_tensors());
+      fb::save_optimizer_state(optimiser_state.string(), optimiser, model);
+      write_json_file(state.string(), {{"step", done}, {"seed", o.seed}});
+    }
+  }
+  fb::save_model(o.output_path, c, model->export_tensors());
+  std::cout << "wrote " << o.output_path << '\n';
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{
+      "featurebooster_train: train a FeatureBooster network on homography pairs of an image "
+      "folder"};
+  TrainOptions o;
+  app.add_option("--image_path", o.image_path, "Folder of training images")
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  app.add_option("--work_path", o.work_path, "Cache of pairs and features, checkpoints")
+      ->required();
+  app.add_option("--output_path", o.output_path, "The trained .safetensors")->required();
+  app.add_option("--model_config", o.model_config, "Registry name or JSON configuration")
+      ->capture_default_str();
+  app.add_option("--steps", o.steps, "Optimiser steps")->capture_default_str();
+  app.add_option("--batch_size", o.batch_size, "Pairs per step (accumulated)")
+      ->capture_default_str();
+  app.add_option("--lr", o.lr, "AdamW learning rate")->capture_default_str();
+  app.add_option("--warmup", o.warmup, "Linear warm-up steps, then cosine decay")
+      ->capture_default_str();
+  app.add_option("--lambda", o.lambda, "Weight of the boost term")->capture_default_str();
+  app.add_option("--pairs_per_image", o.pairs_per_image, "Warped pairs made from each image")
+      ->capture_default_str();
+  app.add_option("--max_num_features", o.max_num_features, "Features per image")
+      ->capture_default_str();
+  app.add_option("--validation_fraction", o.validation_fraction, "Images held out")
+      ->capture_default_str();
+  app.add_option("--validate_every", o.validate_every, "Steps between validations and checkpoints")
+      ->capture_default_str();
+  app.add_option("--seed", o.seed, "Seed: the same seed gives the same run")->capture_default_str();
+  app.add_option("--num_threads", o.num_threads, "Threads (0: one per core)")
+      ->capture_default_str();
+  app.add_option("--stop_at_step", o.stop_at_step,
+                 "Stop (with a checkpoint) at this step; --resume continues the same schedule");
+  app.add_flag("--resume", o.resume, "Continue from WORK/checkpoint.safetensors");
+  try {
+    app.parse(argc, argv);
+    train(o);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  } catch (const std::exception& e) {
+    std::cerr << "error: " << e.what() << '\n';
+    return 1;
+  }
+  return 0;
+}

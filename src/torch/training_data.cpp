@@ -1,0 +1,81 @@
+#include "training_data.hpp"
+
+#include <Eigen/Geometry>
+#include <cmath>
+#include <opencv2/core/eigen.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "featurebooster/error.hpp"
+
+namespace featurebooster {
+namespace {
+
+cv::Mat photometric_change(const cv::Mat& image, double strength, std::mt19937& rng) {
+  std::uniform_real_distribution<double> unit(-1.0, 1.0);
+  cv::Mat f;
+  image.convertTo(f, CV_32F, 1.0 / 255.0);
+  const double contrast = 1.0 + 0.3 * strength * unit(rng);
+  const double brightness = 0.15 * strength * unit(rng);
+  const double gamma = std::exp(0.3 * strength * unit(rng));
+  f = f * contrast + brightness;
+  cv::max(f, 0.0, f);
+  cv::min(f, 1.0, f);
+  cv::pow(f, gamma, f);
+  if (strength > 0 && unit(rng) > 0.0)
+    cv::GaussianBlur(f, f, cv::Size(0, 0), 0.5 + 0.7 * (unit(rng) + 1.0));
+  cv::Mat noise(f.size(), CV_32F);
+  cv::randn(noise, 0.0, 0.02 * strength * (unit(rng) + 1.0) / 2.0);
+  f += noise;
+  cv::Mat out;
+  f.convertTo(out, CV_8U, 255.0);
+  return out;
+}
+
+}  // namespace
+
+WarpedPair make_warped_pair(const cv::Mat& image, const PairSampling& s, std::mt19937& rng) {
+  if (image.empty() || image.type() != CV_8U)
+    throw Error("training images must be 8-bit greyscale");
+  cv::Mat base = image;
+  const double shortest = std::min(image.cols, image.rows);
+  if (shortest < s.crop)
+    cv::resize(image, base, cv::Size(), s.crop / shortest, s.crop / shortest, cv::INTER_AREA);
+  std::uniform_int_distribution<int> x0(0, base.cols - s.crop), y0(0, base.rows - s.crop);
+  WarpedPair p;
+  p.first = base(cv::Rect(x0(rng), y0(rng), s.crop, s.crop)).clone();
+  // Rotation and scale about the crop centre, then a small projective part.
+  std::uniform_real_distribution<double> unit(-1.0, 1.0);
+  const double c = s.crop / 2.0;
+  const double angle = s.max_rotation_deg * unit(rng) * 3.14159265358979323846 / 180.0;
+  const double scale = 1.0 + s.scale_range * unit(rng);
+  Eigen::Matrix3d to_centre, rotate, back, project;
+  to_centre << 1, 0, -c, 0, 1, -c, 0, 0, 1;
+  rotate << scale * std::cos(angle), -scale * std::sin(angle), 0, scale * std::sin(angle),
+      scale * std::cos(angle), 0, 0, 0, 1;
+  back << 1, 0, c, 0, 1, c, 0, 0, 1;
+  project << 1, 0, 0, 0, 1, 0, s.perspective * unit(rng), s.perspective * unit(rng), 1;
+  p.homography = back * project * rotate * to_centre;
+  cv::Mat H;
+  cv::eigen2cv(p.homography, H);
+  cv::Mat warped;
+  cv::warpPerspective(p.first, warped, H, p.first.size(), cv::INTER_LINEAR, cv::BORDER_CONSTANT);
+  p.second = photometric_change(warped, s.photometric, rng);
+  p.first = photometric_change(p.first, s.photometric, rng);
+  return p;
+}
+
+Eigen::MatrixXi homography_labels(const RowMatrixXf& first, const RowMatrixXf& second,
+                                  const Eigen::Matrix3d& H, double positive_px,
+                                  double negative_px) {
+  Eigen::MatrixXi labels(first.rows(), second.rows());
+  for (Eigen::Index i = 0; i < first.rows(); ++i) {
+    const Eigen::Vector2d p = (H * Eigen::Vector3d(first(i, 0), first(i, 1), 1.0)).hnormalized();
+    for (Eigen::Index j = 0; j < second.rows(); ++j) {
+      const double e = (p - Eigen::Vector2d(second(j, 0), second(j, 1))).norm();
+      labels(i, j) = e < positive_px ? 1 : e > negative_px ? 0 : -1;
+    }
+  }
+  return labels;
+}
+
+}  // namespace featurebooster

@@ -1,0 +1,25 @@
+# Three short ORB+Boost-B runs: A (8 steps), B (8 steps, same seed), C (stopped at step 4 of 8,
+# then resumed).
+file(REMOVE_RECURSE "${WORK_DIR}")
+set(common --image_path ${IMAGES} --model_config ORB+Boost-B --batch_size 2 --warmup 2
+           --pairs_per_image 1 --max_num_features 300 --validate_every 4 --num_threads 1 --seed 5)
+function(train name steps)
+  execute_process(COMMAND ${TRAIN} ${common} --work_path ${WORK_DIR}/${name} --steps ${steps}
+                          --output_path ${WORK_DIR}/${name}.safetensors ${ARGN}
+                  RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE out)
+  message(STATUS "${out}")
+  if(NOT rc EQUAL 0)
+    message(FATAL_ERROR "trainer failed (${rc})")
+  endif()
+endfunction()
+train(a 8)
+train(b 8)
+train(c 8 --stop_at_step 4)
+train(c 8 --resume)
+foreach(other b c)
+  file(SHA256 ${WORK_DIR}/a.safetensors want)
+  file(SHA256 ${WORK_DIR}/${other}.safetensors got)
+  if(NOT want STREQUAL got)
+    message(FATAL_ERROR "run ${other} differs from run a")
+  endif()
+endforeach()
