@@ -1,7 +1,6 @@
 #include <chrono>
 #include <featurebooster/error.hpp>
 #include <featurebooster/evaluation.hpp>
-#include <filesystem>
 #include <fstream>
 #include <iomanip>
 #include <iostream>
@@ -15,7 +14,6 @@
 namespace {
 
 namespace fb = featurebooster;
-namespace fs = std::filesystem;
 
 struct PairsOptions {
   std::string pairs_path;
