@@ -7,6 +7,7 @@
 #include "featurebooster/featurebooster.hpp"
 #include "test_support.hpp"
 #include "torch_model.hpp"
+#include "warm_start.hpp"
 
 namespace fb = featurebooster;
 
@@ -83,6 +84,21 @@ TEST(FastAp, PerfectAndReversedRankingsGiveKnownAp) {
   EXPECT_FALSE(none.valid.item<bool>());
 }
 
+TEST(FastAp, HistogramsAreTheTriangularKernels) {
+  // The definition: every distance weighted by each bin's triangular kernel.
+  torch::manual_seed(4);
+  const torch::Tensor d = torch::rand({5, 40}, torch::kFloat64) * 4.0;
+  const torch::Tensor labels = torch::randint(-1, 2, {5, 40});
+  const torch::Tensor centres = torch::linspace(0.0, 4.0, 10, torch::kFloat64);
+  const torch::Tensor pulse = torch::relu(1.0 - (d.unsqueeze(-1) - centres).abs() / (4.0 / 9));
+  const torch::Tensor pos = (labels == 1).to(torch::kFloat64).unsqueeze(-1);
+  const torch::Tensor all = pos + (labels == 0).to(torch::kFloat64).unsqueeze(-1);
+  const torch::Tensor h_pos = (pulse * pos).sum(1), h_all = (pulse * all).sum(1);
+  const torch::Tensor ap = (h_pos * h_pos.cumsum(1) / h_all.cumsum(1).clamp_min(1e-8)).sum(1) /
+                           pos.sum({1, 2}).clamp_min(1.0);
+  EXPECT_LT((fb::fastap(d, labels, 4.0).ap - ap).abs().max().item<double>(), 1e-12);
+}
+
 TEST(FastAp, GradientMatchesFiniteDifferences) {
   torch::manual_seed(3);
   const torch::Tensor d0 = torch::rand({3, 12}, torch::kFloat64) * 3.9 + 0.05;
@@ -143,4 +159,24 @@ TEST(TorchTraining, TinyRunOverfitsAFixedPair) {
   }
   std::cout << "[ train ] loss " << first << " -> " << last << '\n';
   EXPECT_LT(last, 0.5 * first);
+}
+
+TEST(WarmStart, FloatSiftStartsAsTheCentredDescriptor) {
+  const fb::ModelConfig c = fb::registry_model("SIFT+Boost-F");
+  const fb::RowMatrixXf g = random_matrix(50, 4, 1, 0.5F);
+  fb::RowMatrixXf d = random_matrix(50, 128, 2, 0.2F).cwiseAbs();
+  d.rowwise().normalize();
+  const fb::RowMatrixXf out =
+      fb::Booster::from_tensors(c, fb::raw_descriptor_start(c, 3)).boost(g, d);
+  fb::RowMatrixXf centred = d.colwise() - d.rowwise().mean();
+  centred.rowwise().normalize();
+  EXPECT_LE((out - centred).cwiseAbs().maxCoeff(), 1e-5F);
+}
+
+TEST(WarmStart, OrbStartsWithItsOwnBits) {
+  const fb::ModelConfig c = fb::registry_model("ORB+Boost-B");
+  const fb::RowMatrixXf g = random_matrix(50, 4, 1, 0.5F);
+  const fb::RowMatrixXf d = random_matrix(50, 256, 2, 1.0F).array().sign().matrix();
+  const fb::Booster booster = fb::Booster::from_tensors(c, fb::raw_descriptor_start(c, 3));
+  EXPECT_EQ(fb::pack_signs(booster.boost(g, d)), fb::pack_signs(d));
 }

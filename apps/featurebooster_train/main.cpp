@@ -20,6 +20,7 @@
 #include "optimizer_state.hpp"
 #include "torch_model.hpp"
 #include "training_data.hpp"
+#include "warm_start.hpp"
 
 namespace fb = featurebooster;
 namespace fs = std::filesystem;
@@ -39,6 +40,8 @@ struct TrainOptions {
   double lr = 1e-3, lambda = 10.0, validation_fraction = 0.1;
   unsigned seed = 0;
   bool resume = false;
+  std::string init = "raw";    // raw: raw_descriptor_start(); random: random_weights()
+  std::string sequences_path;  // set: write the held-out images as HPatches sequences, exit
 };
 
 // One image of a pair, ready for the network.
@@ -178,14 +181,8 @@ double learning_rate(const TrainOptions& o, int step) {
   return o.lr * 0.5 * (1.0 + std::cos(3.14159265358979323846 * std::min(1.0, progress)));
 }
 
-void train(const TrainOptions& o) {
-  torch::manual_seed(o.seed);
-  if (openblas_set_num_threads != nullptr) openblas_set_num_threads(1);
-  torch::set_num_threads(o.num_threads > 0 ? o.num_threads
-                                           : static_cast<int>(std::thread::hardware_concurrency()));
-  const fb::ModelConfig c = fb::resolve_config(o.model_config);
-  if (c.feature != "sift" && c.feature != "orb")
-    throw fb::Error("the trainer extracts sift or orb; '" + c.name + "' needs " + c.feature);
+// The training images and the held-out tenth (by seed), recorded in WORK/split.json.
+std::pair<std::vector<fs::path>, std::vector<fs::path>> split_images(const TrainOptions& o) {
   std::vector<fs::path> images;
   for (const auto& e : fs::directory_iterator(o.image_path)) {
     const std::string ext = e.path().extension().string();
@@ -206,13 +203,49 @@ void train(const TrainOptions& o) {
   for (const auto& p : validation) held_out_names.push_back(p.filename().string());
   write_json_file((fs::path(o.work_path) / "split.json").string(),
                   {{"validation", held_out_names}});
+  return {images, validation};
+}
+
+// HPatches layout (v_NAME/1.png .. 6.png, H_1_k) of the held-out images, for eval_hpatches.
+void write_sequences(const TrainOptions& o) {
+  const std::vector<fs::path> validation = split_images(o).second;
+  std::mt19937 rng(o.seed + 104729U);
+  for (const auto& path : validation) {
+    const cv::Mat image = cv::imread(path.string(), cv::IMREAD_GRAYSCALE);
+    if (image.empty()) throw fb::Error("cannot read '" + path.string() + "'");
+    const fb::WarpedSequence q = fb::make_warped_sequence(image, 5, fb::PairSampling{}, rng);
+    const fs::path dir = fs::path(o.sequences_path) / ("v_" + path.stem().string());
+    fs::create_directories(dir);
+    cv::imwrite((dir / "1.png").string(), q.reference);
+    for (std::size_t k = 0; k < q.targets.size(); ++k) {
+      cv::imwrite((dir / (std::to_string(k + 2) + ".png")).string(), q.targets[k]);
+      std::ofstream h(dir / ("H_1_" + std::to_string(k + 2)));
+      h.precision(17);
+      h << q.homographies[k] << '\n';
+    }
+  }
+  std::cout << "wrote " << validation.size() << " sequences to " << o.sequences_path << '\n';
+}
+
+void train(const TrainOptions& o) {
+  if (o.output_path.empty()) throw fb::Error("--output_path is required to train");
+  torch::manual_seed(o.seed);
+  if (openblas_set_num_threads != nullptr) openblas_set_num_threads(1);
+  torch::set_num_threads(o.num_threads > 0 ? o.num_threads
+                                           : static_cast<int>(std::thread::hardware_concurrency()));
+  const fb::ModelConfig c = fb::resolve_config(o.model_config);
+  if (c.feature != "sift" && c.feature != "orb")
+    throw fb::Error("the trainer extracts sift or orb; '" + c.name + "' needs " + c.feature);
+  const auto [images, validation] = split_images(o);
   const std::vector<Pair> train_pairs = prepare(images, o.pairs_per_image, "train", o, c);
   const std::vector<Pair> val_pairs = prepare(validation, 1, "val", o, c);
   std::cerr << "train: " << train_pairs.size() << " training pairs, " << val_pairs.size()
             << " validation pairs\n";
 
   fb::TorchBooster model(c);
-  model->import_tensors(fb::random_weights(c, o.seed));
+  if (o.init != "raw" && o.init != "random") throw fb::Error("--init is raw or random");
+  model->import_tensors(o.init == "raw" ? fb::raw_descriptor_start(c, o.seed)
+                                        : fb::random_weights(c, o.seed));
   torch::optim::AdamW optimiser(model->parameters(), torch::optim::AdamWOptions(o.lr));
   int start = 0;
   const fs::path checkpoint = fs::path(o.work_path) / "checkpoint.safetensors";
@@ -228,6 +261,9 @@ void train(const TrainOptions& o) {
   const bool input_binary = c.descriptor_input == fb::DescriptorInput::kBitsPlusMinusOne;
   std::cerr << "train: validation MMA@3 of the raw descriptors "
             << validation_mma3(val_pairs, model, false) << '\n';
+  std::cerr << "train: validation MMA@3 at the start " << validation_mma3(val_pairs, model, true)
+            << '\n';
+  std::vector<fb::FastApResult> originals(train_pairs.size());
   const auto t0 = std::chrono::steady_clock::now();
   const int last = o.stop_at_step > 0 ? std::min(o.stop_at_step, o.steps) : o.steps;
   for (int step = start; step < last; ++step) {
@@ -239,11 +275,14 @@ void train(const TrainOptions& o) {
     optimiser.zero_grad();
     double step_loss = 0.0;
     for (int b = 0; b < o.batch_size; ++b) {
-      const Pair& p = train_pairs[any(pick)];
+      const std::size_t index = any(pick);
+      const Pair& p = train_pairs[index];
       const torch::Tensor labels = labels_of(p);
-      const auto original =
-          fb::fastap(distances(p.first.descriptors, p.second.descriptors, input_binary), labels,
-                     input_binary ? c.descriptor_dim : 4.0);
+      fb::FastApResult& original = originals[index];  // fixed: computed once per pair
+      if (!original.ap.defined()) {
+        original = fb::fastap(distances(p.first.descriptors, p.second.descriptors, input_binary),
+                              labels, input_binary ? c.descriptor_dim : 4.0);
+      }
       const torch::Tensor a = model->forward(p.first.geometry, p.first.descriptors);
       const torch::Tensor bb = model->forward(p.second.geometry, p.second.descriptors);
       const auto boosted =
@@ -285,7 +324,7 @@ int main(int argc, char** argv) {
       ->check(CLI::ExistingDirectory);
   app.add_option("--work_path", o.work_path, "Cache of pairs and features, checkpoints")
       ->required();
-  app.add_option("--output_path", o.output_path, "The trained .safetensors")->required();
+  app.add_option("--output_path", o.output_path, "The trained .safetensors (needed to train)");
   app.add_option("--model_config", o.model_config, "Registry name or JSON configuration")
       ->capture_default_str();
   app.add_option("--steps", o.steps, "Optimiser steps")->capture_default_str();
@@ -308,10 +347,19 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--stop_at_step", o.stop_at_step,
                  "Stop (with a checkpoint) at this step; --resume continues the same schedule");
+  app.add_option("--init", o.init,
+                 "Start: raw (the raw descriptor, see warm_start.hpp) or random weights")
+      ->capture_default_str();
+  app.add_option("--write_sequences", o.sequences_path,
+                 "Write the held-out images as HPatches sequences here and exit");
   app.add_flag("--resume", o.resume, "Continue from WORK/checkpoint.safetensors");
   try {
     app.parse(argc, argv);
-    train(o);
+    if (o.sequences_path.empty()) {
+      train(o);
+    } else {
+      write_sequences(o);
+    }
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
   } catch (const std::exception& e) {

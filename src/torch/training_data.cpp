@@ -31,19 +31,19 @@ cv::Mat photometric_change(const cv::Mat& image, double strength, std::mt19937& 
   return out;
 }
 
-}  // namespace
-
-WarpedPair make_warped_pair(const cv::Mat& image, const PairSampling& s, std::mt19937& rng) {
+cv::Mat random_crop(const cv::Mat& image, int crop, std::mt19937& rng) {
   if (image.empty() || image.type() != CV_8U)
     throw Error("training images must be 8-bit greyscale");
   cv::Mat base = image;
   const double shortest = std::min(image.cols, image.rows);
-  if (shortest < s.crop)
-    cv::resize(image, base, cv::Size(), s.crop / shortest, s.crop / shortest, cv::INTER_AREA);
-  std::uniform_int_distribution<int> x0(0, base.cols - s.crop), y0(0, base.rows - s.crop);
-  WarpedPair p;
-  p.first = base(cv::Rect(x0(rng), y0(rng), s.crop, s.crop)).clone();
-  // Rotation and scale about the crop centre, then a small projective part.
+  if (shortest < crop)
+    cv::resize(image, base, cv::Size(), crop / shortest, crop / shortest, cv::INTER_AREA);
+  std::uniform_int_distribution<int> x0(0, base.cols - crop), y0(0, base.rows - crop);
+  return base(cv::Rect(x0(rng), y0(rng), crop, crop)).clone();
+}
+
+// Rotation and scale about the crop centre, then a small projective part.
+Eigen::Matrix3d random_homography(const PairSampling& s, std::mt19937& rng) {
   std::uniform_real_distribution<double> unit(-1.0, 1.0);
   const double c = s.crop / 2.0;
   const double angle = s.max_rotation_deg * unit(rng) * 3.14159265358979323846 / 180.0;
@@ -54,14 +54,37 @@ WarpedPair make_warped_pair(const cv::Mat& image, const PairSampling& s, std::mt
       scale * std::cos(angle), 0, 0, 0, 1;
   back << 1, 0, c, 0, 1, c, 0, 0, 1;
   project << 1, 0, 0, 0, 1, 0, s.perspective * unit(rng), s.perspective * unit(rng), 1;
-  p.homography = back * project * rotate * to_centre;
-  cv::Mat H;
-  cv::eigen2cv(p.homography, H);
-  cv::Mat warped;
-  cv::warpPerspective(p.first, warped, H, p.first.size(), cv::INTER_LINEAR, cv::BORDER_CONSTANT);
-  p.second = photometric_change(warped, s.photometric, rng);
+  return back * project * rotate * to_centre;
+}
+
+cv::Mat warp(const cv::Mat& crop, const Eigen::Matrix3d& homography) {
+  cv::Mat H, warped;
+  cv::eigen2cv(homography, H);
+  cv::warpPerspective(crop, warped, H, crop.size(), cv::INTER_LINEAR, cv::BORDER_CONSTANT);
+  return warped;
+}
+
+}  // namespace
+
+WarpedPair make_warped_pair(const cv::Mat& image, const PairSampling& s, std::mt19937& rng) {
+  WarpedPair p;
+  p.first = random_crop(image, s.crop, rng);
+  p.homography = random_homography(s, rng);
+  p.second = photometric_change(warp(p.first, p.homography), s.photometric, rng);
   p.first = photometric_change(p.first, s.photometric, rng);
   return p;
+}
+
+WarpedSequence make_warped_sequence(const cv::Mat& image, int targets, const PairSampling& s,
+                                    std::mt19937& rng) {
+  WarpedSequence q;
+  const cv::Mat crop = random_crop(image, s.crop, rng);
+  q.reference = photometric_change(crop, s.photometric, rng);
+  for (int k = 0; k < targets; ++k) {
+    q.homographies.push_back(random_homography(s, rng));
+    q.targets.push_back(photometric_change(warp(crop, q.homographies.back()), s.photometric, rng));
+  }
+  return q;
 }
 
 Eigen::MatrixXi homography_labels(const RowMatrixXf& first, const RowMatrixXf& second,

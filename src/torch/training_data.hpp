@@ -3,6 +3,7 @@
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
 #include <random>
+#include <vector>
 
 #include "featurebooster/types.hpp"
 
@@ -22,6 +23,15 @@ struct PairSampling {
   double photometric = 1.0;     // 0: no brightness, contrast, gamma, noise, blur changes
 };
 WarpedPair make_warped_pair(const cv::Mat& image, const PairSampling& sampling, std::mt19937& rng);
+
+// An HPatches-style sequence from one photograph: a reference crop and `targets` warps of it.
+struct WarpedSequence {
+  cv::Mat reference;
+  std::vector<cv::Mat> targets;
+  std::vector<Eigen::Matrix3d> homographies;  // reference -> target k
+};
+WarpedSequence make_warped_sequence(const cv::Mat& image, int targets, const PairSampling& sampling,
+                                    std::mt19937& rng);
 
 // Labels of every (keypoint of the first image, keypoint of the second) pair from the known
 // homography: 1 when the reprojection error is below `positive_px`, 0 above `negative_px`,
