@@ -9,6 +9,15 @@ add_library(featurebooster
   colmap_steps.cpp
   config.cpp
   eth_features.cpp
+  fast/elementwise.cpp
+  fast/elementwise_avx2.cpp
+  fast/elementwise_avx512.cpp
+  fast/fast_network.cpp
+  fast/kernels_avx2.cpp
+  fast/kernels_avx512.cpp
+  fast/kernels_dispatch.cpp
+  fast/kernels_generic.cpp
+  fast/pack.cpp
   evaluation.cpp
   feature_files.cpp
   file_io.cpp
@@ -23,6 +32,13 @@ add_library(featurebooster
   zip_archive.cpp
   "${CMAKE_CURRENT_BINARY_DIR}/registry_data.cpp")
 add_library(featurebooster::featurebooster ALIAS featurebooster)
+# Per-ISA kernels: only these files are compiled for AVX2 / AVX-512 and only called after a
+# run-time CPU check, so the library runs on any x86-64.
+set_source_files_properties(fast/elementwise_avx2.cpp PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma")
+set_source_files_properties(fast/elementwise_avx512.cpp PROPERTIES COMPILE_OPTIONS "-mavx512f")
+set_source_files_properties(fast/kernels_avx2.cpp PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma;-mf16c;-mavxvnni")
+set_source_files_properties(fast/kernels_avx512.cpp PROPERTIES COMPILE_OPTIONS
+  "-mavx512f;-mavx512bw;-mavx512vl;-mavx512dq;-mavx512bf16;-mavx512vnni;-mavx2;-mfma;-mf16c")
 
 target_include_directories(featurebooster
   PUBLIC "$<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>" "$<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>"

@@ -2,9 +2,11 @@
 
 #include <opencv2/core.hpp>
 
+#include "fast/fast_network.hpp"
 #include "featurebooster/error.hpp"
 #include "featurebooster/geometry.hpp"
 #include "network.hpp"
+#include "parallel.hpp"
 
 namespace featurebooster {
 namespace {
@@ -62,24 +64,78 @@ RowMatrixXf descriptors_from_mat(const ModelConfig& c, const cv::Mat& d) {
 
 }  // namespace
 
-Booster::Booster(ModelConfig config, std::shared_ptr<const Network> network)
-    : config_(std::move(config)), network_(std::move(network)) {}
+std::string backend_name(Backend backend) {
+  switch (backend) {
+    case Backend::kReference:
+      return "reference";
+    case Backend::kFast:
+      return "fast";
+    case Backend::kBFloat16:
+      return "bf16";
+    case Backend::kInt8:
+      return "int8";
+  }
+  return "unknown";
+}
 
-Booster Booster::load(const std::string& model, const std::string& config) {
+Backend parse_backend(const std::string& name) {
+  for (Backend b : {Backend::kReference, Backend::kFast, Backend::kBFloat16, Backend::kInt8}) {
+    if (backend_name(b) == name) return b;
+  }
+  throw Error("unknown backend '" + name + "' (reference, fast, bf16, int8)");
+}
+
+Booster::Booster(ModelConfig config, std::shared_ptr<const TensorMap> tensors, EngineOptions engine)
+    : config_(std::move(config)),
+      tensors_(std::move(tensors)),
+      network_(std::make_shared<const Network>(config_, *tensors_)),
+      engine_(engine) {
+  if (engine_.num_threads < 0) throw Error("num_threads must be >= 0");
+  if (engine_.backend == Backend::kReference) return;
+  if (!fast::FastNetwork::supports(config_)) {
+    if (engine_.backend == Backend::kFast) return;  // the reference engine is the fast path
+    throw Error(backend_name(engine_.backend) + " needs an attention-free (AFT) model");
+  }
+  const fast::Precision precision = engine_.backend == Backend::kBFloat16
+                                        ? fast::Precision::kBFloat16
+                                    : engine_.backend == Backend::kInt8 ? fast::Precision::kInt8
+                                                                        : fast::Precision::kFloat32;
+  fast_ =
+      std::make_shared<const fast::FastNetwork>(config_, *tensors_, precision, fast::detect_isa());
+}
+
+Booster Booster::load(const std::string& model, const std::string& config, EngineOptions engine) {
   LoadedModel m = load_model(model, config);
   try {
-    auto network = std::make_shared<const Network>(m.config, m.tensors);
-    return Booster(std::move(m.config), std::move(network));
+    auto tensors = std::make_shared<const TensorMap>(std::move(m.tensors));
+    return Booster(std::move(m.config), std::move(tensors), engine);
   } catch (const Error& e) {
     throw Error(m.weights_path + ": " + e.what());
   }
 }
 
-Booster Booster::from_tensors(const ModelConfig& config, const TensorMap& tensors) {
-  return Booster(config, std::make_shared<const Network>(config, tensors));
+Booster Booster::from_tensors(const ModelConfig& config, const TensorMap& tensors,
+                              EngineOptions engine) {
+  return Booster(config, std::make_shared<const TensorMap>(tensors), engine);
+}
+
+Booster Booster::with_engine(EngineOptions engine) const {
+  return Booster(config_, tensors_, engine);
 }
 
 const ModelConfig& Booster::config() const { return config_; }
+
+const EngineOptions& Booster::engine() const { return engine_; }
+
+const TensorMap& Booster::tensors() const { return *tensors_; }
+
+std::string cpu_isa_name() { return fast::isa_name(fast::detect_isa()); }
+
+std::string Booster::engine_description() const {
+  if (!fast_) return "reference";
+  return "fast " + fast::precision_name(fast_->precision()) + " (" + fast::isa_name(fast_->isa()) +
+         ")";
+}
 
 RowMatrixXf Booster::boost(const RowMatrixXf& geometry, const RowMatrixXf& descriptors) const {
   const std::string model = "model '" + config_.name + "'";
@@ -98,7 +154,11 @@ RowMatrixXf Booster::boost(const RowMatrixXf& geometry, const RowMatrixXf& descr
   if (descriptors.rows() == 0) return RowMatrixXf(0, config_.output_dim);
   check_finite(geometry, "geometry values");
   check_finite(descriptors, "descriptor values");
-  return network_->forward(geometry, descriptors);
+  if (!fast_) return network_->forward(geometry, descriptors);
+  RowMatrixXf out(descriptors.rows(), config_.output_dim);
+  fast_->forward(geometry.data(), descriptors.data(), static_cast<int>(descriptors.rows()),
+                 out.data(), detail::resolve_threads(engine_.num_threads));
+  return out;
 }
 
 void Booster::boost(const float* geometry, const float* descriptors, std::size_t n,

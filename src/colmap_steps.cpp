@@ -106,7 +106,7 @@ void boost_in_place(const std::string& path, const BoostDatabaseOptions& o, cons
 
 BoostDatabaseSummary boost_database(const BoostDatabaseOptions& o) {
   const auto start = Clock::now();
-  const Booster booster = Booster::load(o.model, o.model_config);
+  const Booster booster = Booster::load(o.model, o.model_config, {parse_backend(o.backend), 1});
   const ModelConfig& c = booster.config();
   if (c.descriptor_input != DescriptorInput::kL2Normalized || c.descriptor_dim != 128 ||
       c.geometry != GeometryInput::kXYScaleOrientation) {

@@ -19,6 +19,7 @@ set(FEATUREBOOSTER_TESTS
   test_config
   test_eval_commands
   test_evaluation
+  test_fast_engine
   test_geometry
   test_golden
   test_matcher
@@ -63,3 +64,8 @@ if(TARGET featurebooster_train)
             -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/tmp/trainer
             -P ${CMAKE_CURRENT_SOURCE_DIR}/run_trainer_test.cmake)
 endif()
+
+add_executable(test_kernels test_kernels.cpp)
+target_include_directories(test_kernels PRIVATE ${PROJECT_SOURCE_DIR}/src)
+target_link_libraries(test_kernels PRIVATE featurebooster GTest::gtest_main featurebooster_warnings)
+gtest_discover_tests(test_kernels)

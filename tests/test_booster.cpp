@@ -22,14 +22,6 @@ fb::ModelConfig small(const std::string& base) {
   return c;
 }
 
-fb::RowMatrixXf random_matrix(Eigen::Index rows, Eigen::Index cols, unsigned seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<float> dist(-1.0F, 1.0F);
-  fb::RowMatrixXf m(rows, cols);
-  for (Eigen::Index i = 0; i < m.size(); ++i) m.data()[i] = dist(rng);
-  return m;
-}
-
 std::string error_of(const std::function<void()>& f) {
   try {
     f();
@@ -44,13 +36,17 @@ std::string error_of(const std::function<void()>& f) {
 TEST(Booster, BadInputsAreRefusedWithClearMessages) {
   const fb::ModelConfig c = small("SIFT+Boost-F");
   const fb::Booster b = fb::Booster::from_tensors(c, fb::random_weights(c, 1));
-  const fb::RowMatrixXf g = random_matrix(4, 4, 1);
-  const fb::RowMatrixXf d = random_matrix(4, 128, 2);
-  EXPECT_NE(error_of([&] { b.boost(g, random_matrix(4, 64, 3)); }).find("descriptors of width 128"),
+  const fb::RowMatrixXf g = fbtest::uniform_matrix(4, 4, 1);
+  const fb::RowMatrixXf d = fbtest::uniform_matrix(4, 128, 2);
+  EXPECT_NE(error_of([&] {
+              b.boost(g, fbtest::uniform_matrix(4, 64, 3));
+            }).find("descriptors of width 128"),
             std::string::npos);
-  EXPECT_NE(error_of([&] { b.boost(random_matrix(4, 3, 3), d); }).find("geometry of width 4"),
+  EXPECT_NE(
+      error_of([&] { b.boost(fbtest::uniform_matrix(4, 3, 3), d); }).find("geometry of width 4"),
+      std::string::npos);
+  EXPECT_NE(error_of([&] { b.boost(fbtest::uniform_matrix(3, 4, 3), d); }).find("rows"),
             std::string::npos);
-  EXPECT_NE(error_of([&] { b.boost(random_matrix(3, 4, 3), d); }).find("rows"), std::string::npos);
   fb::RowMatrixXf bad = d;
   bad(2, 5) = std::numeric_limits<float>::quiet_NaN();
   EXPECT_NE(error_of([&] { b.boost(g, bad); }).find("keypoint 2"), std::string::npos);
@@ -77,8 +73,8 @@ TEST(Booster, ZeroKeypointsGiveZeroRowsOfTheRightWidth) {
 TEST(Booster, RawBuffersGiveTheSameAsEigen) {
   const fb::ModelConfig c = small("SIFT+Boost-F");
   const fb::Booster b = fb::Booster::from_tensors(c, fb::random_weights(c, 1));
-  const fb::RowMatrixXf g = random_matrix(6, 4, 1);
-  const fb::RowMatrixXf d = random_matrix(6, 128, 2);
+  const fb::RowMatrixXf g = fbtest::uniform_matrix(6, 4, 1);
+  const fb::RowMatrixXf d = fbtest::uniform_matrix(6, 128, 2);
   std::vector<float> out(6 * 128);
   b.boost(g.data(), d.data(), 6, out.data());
   EXPECT_EQ(Eigen::Map<fb::RowMatrixXf>(out.data(), 6, 128), b.boost(g, d));
@@ -124,8 +120,8 @@ TEST(Booster, ConcurrentCallsGiveTheSameResults) {
   const fb::Booster b = fb::Booster::from_tensors(c, fb::random_weights(c, 4));
   std::vector<fb::RowMatrixXf> g, d, want;
   for (unsigned i = 0; i < 8; ++i) {
-    g.push_back(random_matrix(50 + i, 4, i));
-    d.push_back(random_matrix(50 + i, 128, 100 + i));
+    g.push_back(fbtest::uniform_matrix(50 + i, 4, i));
+    d.push_back(fbtest::uniform_matrix(50 + i, 128, 100 + i));
     want.push_back(b.boost(g.back(), d.back()));
   }
   std::vector<int> mismatches(4, 0);
@@ -154,8 +150,8 @@ TEST(Booster, UserJsonConfigurationNamesItsWeights) {
   std::ofstream(dir + "/my-sift.json") << j.dump();
   const fb::Booster loaded = fb::Booster::load(dir + "/my-sift.json");
   EXPECT_EQ(loaded.config().name, "my-sift");
-  const fb::RowMatrixXf g = random_matrix(5, 4, 1);
-  const fb::RowMatrixXf d = random_matrix(5, 128, 2);
+  const fb::RowMatrixXf g = fbtest::uniform_matrix(5, 4, 1);
+  const fb::RowMatrixXf d = fbtest::uniform_matrix(5, 128, 2);
   EXPECT_EQ(loaded.boost(g, d), fb::Booster::from_tensors(c, w).boost(g, d));
   std::ofstream(dir + "/no-weights.json") << c.to_json().dump();
   EXPECT_NE(error_of([&] { fb::Booster::load(dir + "/no-weights.json"); }).find("names no weights"),

@@ -4,13 +4,16 @@
 #include <bitset>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
 #include <functional>
 #include <iostream>
 #include <memory>
 #include <numeric>
 #include <optional>
 #include <random>
+#include <string>
 
+#include "fast/kernels.hpp"
 #include "featurebooster/error.hpp"
 #include "featurebooster/matcher.hpp"
 #include "test_support.hpp"
@@ -233,6 +236,7 @@ std::string describe(const fb::MatchOptions& o) {
 // No test, each test alone, and their combinations.
 std::vector<fb::MatchOptions> option_grid(double ratio, double distance) {
   std::vector<fb::MatchOptions> grid;
+  grid.reserve(8);
   for (int mask = 0; mask < 8; ++mask) {
     grid.push_back(options((mask & 1) ? std::optional<double>(ratio) : std::nullopt,
                            (mask & 2) ? std::optional<double>(distance) : std::nullopt,
@@ -260,6 +264,94 @@ double seconds_of(const std::function<void()>& f) {
   const auto start = std::chrono::steady_clock::now();
   f();
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+// Rows copied from a few bit patterns with 0 to 2 bits flipped: many exact ties, for rows and
+// for cross-check columns, and small distances that ratio tests can still separate.
+fb::RowMatrixXu8 tied_bytes(Eigen::Index rows, const fb::RowMatrixXu8& patterns,
+                            std::mt19937& rng) {
+  std::uniform_int_distribution<Eigen::Index> pattern(0, patterns.rows() - 1);
+  std::uniform_int_distribution<int> flips(0, 2);
+  std::uniform_int_distribution<int> bit(0, static_cast<int>(patterns.cols()) * 8 - 1);
+  fb::RowMatrixXu8 m(rows, patterns.cols());
+  for (Eigen::Index r = 0; r < rows; ++r) {
+    m.row(r) = patterns.row(pattern(rng));
+    for (int f = flips(rng); f > 0; --f) {
+      const int b = bit(rng);
+      m(r, b / 8) = static_cast<unsigned char>(m(r, b / 8) ^ (1U << (b % 8)));
+    }
+  }
+  return m;
+}
+
+// FEATUREBOOSTER_ISA for one scope (the matcher reads it on every call), then what was there.
+class ScopedIsa {
+ public:
+  explicit ScopedIsa(const char* value) {
+    if (const char* old = std::getenv(kName)) previous_ = old;
+    setenv(kName, value, 1);
+  }
+  ~ScopedIsa() {
+    if (previous_) {
+      setenv(kName, previous_->c_str(), 1);
+    } else {
+      unsetenv(kName);
+    }
+  }
+  ScopedIsa(const ScopedIsa&) = delete;
+  ScopedIsa& operator=(const ScopedIsa&) = delete;
+
+ private:
+  static constexpr const char* kName = "FEATUREBOOSTER_ISA";
+  std::optional<std::string> previous_;
+};
+
+bool has_vpopcntdq() {
+#if defined(__x86_64__) || defined(__i386__)
+  return fb::fast::isa_supported(fb::fast::Isa::kAvx512) &&
+         __builtin_cpu_supports("avx512vpopcntdq") != 0;
+#else
+  return false;
+#endif
+}
+
+// match_binary under FEATUREBOOSTER_ISA=`isa` on tie-heavy 32- and 64-byte sets (the widths with
+// an AVX-512 kernel) at sizes around its 16-row blocks and the tile size, for every option
+// combination, against the brute-force reference; returns every list, in order.
+std::vector<fb::MatchList> tied_binary_lists(const char* isa) {
+  const ScopedIsa scoped(isa);
+  const std::vector<Eigen::Index> sizes = {0, 1, 7, 255, 256, 257, 1000};
+  std::vector<std::pair<Eigen::Index, Eigen::Index>> shapes = {{1000, 1000}};
+  for (const Eigen::Index s : sizes) {
+    shapes.emplace_back(s, 257);
+    shapes.emplace_back(255, s);
+  }
+  std::vector<fb::MatchList> lists;
+  for (const Eigen::Index width : {32, 64}) {
+    std::mt19937 rng(static_cast<unsigned>(width));
+    const fb::RowMatrixXu8 patterns = random_bytes(6, width, rng);
+    for (const auto& [n, m] : shapes) {
+      SCOPED_TRACE("width " + std::to_string(width) + ", " + std::to_string(n) + " x " +
+                   std::to_string(m));
+      const fb::RowMatrixXu8 a = tied_bytes(n, patterns, rng);
+      const fb::RowMatrixXu8 b = tied_bytes(m, patterns, rng);
+      const Distance d = tabulated(
+          n, m, [&](Eigen::Index i, Eigen::Index j) { return hamming_distance(a, i, b, j); });
+      // 0.5 and 0.8 tell a second-nearest distance of 1 from 2, and 2 from 3.
+      for (const double ratio : {0.5, 0.8}) {
+        for (const fb::MatchOptions& o : option_grid(ratio, 2.0)) {
+          SCOPED_TRACE(describe(o));
+          lists.push_back(fb::match_binary(a, b, o));
+          if (n == 0 || m == 0) {
+            EXPECT_TRUE(lists.back().empty());
+          } else {
+            expect_reference(lists.back(), n, m, all_rows(n), d, o, 0.0);
+          }
+        }
+      }
+    }
+  }
+  return lists;
 }
 
 }  // namespace
@@ -306,6 +398,24 @@ TEST(MatchBinary, AgreesWithBruteForceForEveryOptionCombination) {
         EXPECT_LT(kept, 290U);
       }
     }
+  }
+}
+
+TEST(MatchBinary, ExactTiesAgreeWithBruteForceUnderTheGenericIsa) {
+  const std::vector<fb::MatchList> lists = tied_binary_lists("generic");
+  // Ties must not empty everything: some rows survive each test.
+  std::size_t kept = 0;
+  for (const fb::MatchList& l : lists) kept += l.size();
+  EXPECT_GT(kept, lists.size() * 10);
+}
+
+TEST(MatchBinary, Avx512KernelGivesTheSameListsAsTheGenericOne) {
+  if (!has_vpopcntdq()) GTEST_SKIP() << "this CPU has no AVX-512 VPOPCNTDQ";
+  const std::vector<fb::MatchList> generic = tied_binary_lists("generic");
+  const std::vector<fb::MatchList> avx512 = tied_binary_lists("avx512");
+  ASSERT_EQ(generic.size(), avx512.size());
+  for (std::size_t k = 0; k < generic.size(); ++k) {
+    EXPECT_EQ(generic[k], avx512[k]) << "case " << k;
   }
 }
 

@@ -150,14 +150,6 @@ struct Naive {
   }
 };
 
-fb::RowMatrixXf random_matrix(Eigen::Index rows, Eigen::Index cols, unsigned seed, float scale) {
-  std::mt19937 rng(seed);
-  std::normal_distribution<float> dist(0.0F, scale);
-  fb::RowMatrixXf m(rows, cols);
-  for (Eigen::Index i = 0; i < m.size(); ++i) m.data()[i] = dist(rng);
-  return m;
-}
-
 Rows to_rows(const fb::RowMatrixXf& m) {
   Rows r(static_cast<std::size_t>(m.rows()), Vec(static_cast<std::size_t>(m.cols())));
   for (Eigen::Index i = 0; i < m.rows(); ++i) {
@@ -181,8 +173,8 @@ fb::ModelConfig small_config() {
 void expect_matches_naive(const fb::ModelConfig& c, Eigen::Index n) {
   const fb::TensorMap weights = fb::random_weights(c, 7);
   const fb::Booster booster = fb::Booster::from_tensors(c, weights);
-  const fb::RowMatrixXf g = random_matrix(n, c.keypoint_dim, 1, 0.5F);
-  const fb::RowMatrixXf d = random_matrix(n, c.descriptor_dim, 2, 0.3F);
+  const fb::RowMatrixXf g = fbtest::gaussian_matrix(n, c.keypoint_dim, 1, 0.5F);
+  const fb::RowMatrixXf d = fbtest::gaussian_matrix(n, c.descriptor_dim, 2, 0.3F);
   const fb::RowMatrixXf got = booster.boost(g, d);
   const Rows want = Naive{weights, c}.forward(to_rows(g), to_rows(d));
   ASSERT_EQ(got.rows(), n);
@@ -240,8 +232,8 @@ TEST(Network, PublishedShapesMatchTheAuthorsStateDict) {
 TEST(Network, KeypointOrderDoesNotMatterButEveryKeypointIsSeen) {
   const fb::ModelConfig c = small_config();
   const fb::Booster booster = fb::Booster::from_tensors(c, fb::random_weights(c, 3));
-  const fb::RowMatrixXf g = random_matrix(9, c.keypoint_dim, 4, 0.5F);
-  fb::RowMatrixXf d = random_matrix(9, c.descriptor_dim, 5, 0.3F);
+  const fb::RowMatrixXf g = fbtest::gaussian_matrix(9, c.keypoint_dim, 4, 0.5F);
+  fb::RowMatrixXf d = fbtest::gaussian_matrix(9, c.descriptor_dim, 5, 0.3F);
   const fb::RowMatrixXf out = booster.boost(g, d);
   // Reversed order: the same outputs, reversed.
   const fb::RowMatrixXf reversed = booster.boost(g.colwise().reverse(), d.colwise().reverse());
@@ -254,7 +246,8 @@ TEST(Network, KeypointOrderDoesNotMatterButEveryKeypointIsSeen) {
 TEST(Network, LargeKeysDoNotOverflowTheSoftmax) {
   const fb::ModelConfig c = small_config();
   const fb::Booster booster = fb::Booster::from_tensors(c, fb::random_weights(c, 3));
-  const fb::RowMatrixXf out = booster.boost(random_matrix(50, c.keypoint_dim, 6, 2000.0F),
-                                            random_matrix(50, c.descriptor_dim, 7, 500.0F));
+  const fb::RowMatrixXf out =
+      booster.boost(fbtest::gaussian_matrix(50, c.keypoint_dim, 6, 2000.0F),
+                    fbtest::gaussian_matrix(50, c.descriptor_dim, 7, 500.0F));
   EXPECT_TRUE(out.allFinite());
 }

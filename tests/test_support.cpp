@@ -8,6 +8,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <random>
 #include <regex>
 
 #include "featurebooster/error.hpp"
@@ -23,6 +24,26 @@ std::string shared_dir() { return FEATUREBOOSTER_SHARED_DIR; }
 
 bool shared_has(const std::string& relative) {
   return fs::exists(fs::path(shared_dir()) / relative);
+}
+
+namespace {
+template <typename Distribution>
+featurebooster::RowMatrixXf random_matrix(Eigen::Index rows, Eigen::Index cols, unsigned seed,
+                                          Distribution dist) {
+  std::mt19937 rng(seed);
+  featurebooster::RowMatrixXf m(rows, cols);
+  for (Eigen::Index i = 0; i < m.size(); ++i) m.data()[i] = dist(rng);
+  return m;
+}
+}  // namespace
+
+featurebooster::RowMatrixXf gaussian_matrix(Eigen::Index rows, Eigen::Index cols, unsigned seed,
+                                            float scale) {
+  return random_matrix(rows, cols, seed, std::normal_distribution<float>(0.0F, scale));
+}
+
+featurebooster::RowMatrixXf uniform_matrix(Eigen::Index rows, Eigen::Index cols, unsigned seed) {
+  return random_matrix(rows, cols, seed, std::uniform_real_distribution<float>(-1.0F, 1.0F));
 }
 
 std::string temp_dir(const std::string& name) {

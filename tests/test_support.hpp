@@ -22,6 +22,11 @@ std::string shared_dir();
   } while (0)
 bool shared_has(const std::string& relative);
 
+// Random matrices with a fixed seed: normal N(0, scale^2) and uniform in [-1, 1].
+featurebooster::RowMatrixXf gaussian_matrix(Eigen::Index rows, Eigen::Index cols, unsigned seed,
+                                            float scale);
+featurebooster::RowMatrixXf uniform_matrix(Eigen::Index rows, Eigen::Index cols, unsigned seed);
+
 // A fresh empty directory under the build tree's temporary folder.
 std::string temp_dir(const std::string& name);
 

@@ -13,14 +13,6 @@ namespace fb = featurebooster;
 
 namespace {
 
-fb::RowMatrixXf random_matrix(Eigen::Index rows, Eigen::Index cols, unsigned seed, float scale) {
-  std::mt19937 rng(seed);
-  std::normal_distribution<float> dist(0.0F, scale);
-  fb::RowMatrixXf m(rows, cols);
-  for (Eigen::Index i = 0; i < m.size(); ++i) m.data()[i] = dist(rng);
-  return m;
-}
-
 torch::Tensor to_torch(const fb::RowMatrixXf& m) {
   return torch::from_blob(const_cast<float*>(m.data()), {m.rows(), m.cols()}, torch::kFloat32)
       .clone();
@@ -31,8 +23,8 @@ void expect_torch_equals_native(const fb::ModelConfig& c) {
   const fb::TensorMap w = fb::random_weights(c, 5);
   fb::TorchBooster model(c);
   model->import_tensors(w);
-  const fb::RowMatrixXf g = random_matrix(300, c.keypoint_dim, 1, 0.5F);
-  const fb::RowMatrixXf d = random_matrix(300, c.descriptor_dim, 2, 0.2F);
+  const fb::RowMatrixXf g = fbtest::gaussian_matrix(300, c.keypoint_dim, 1, 0.5F);
+  const fb::RowMatrixXf d = fbtest::gaussian_matrix(300, c.descriptor_dim, 2, 0.2F);
   const fb::RowMatrixXf native = fb::Booster::from_tensors(c, w).boost(g, d);
   torch::NoGradGuard no_grad;
   const torch::Tensor out = model->forward(to_torch(g), to_torch(d)).contiguous();
@@ -163,8 +155,8 @@ TEST(TorchTraining, TinyRunOverfitsAFixedPair) {
 
 TEST(WarmStart, FloatSiftStartsAsTheCentredDescriptor) {
   const fb::ModelConfig c = fb::registry_model("SIFT+Boost-F");
-  const fb::RowMatrixXf g = random_matrix(50, 4, 1, 0.5F);
-  fb::RowMatrixXf d = random_matrix(50, 128, 2, 0.2F).cwiseAbs();
+  const fb::RowMatrixXf g = fbtest::gaussian_matrix(50, 4, 1, 0.5F);
+  fb::RowMatrixXf d = fbtest::gaussian_matrix(50, 128, 2, 0.2F).cwiseAbs();
   d.rowwise().normalize();
   const fb::RowMatrixXf out =
       fb::Booster::from_tensors(c, fb::raw_descriptor_start(c, 3)).boost(g, d);
@@ -175,8 +167,8 @@ TEST(WarmStart, FloatSiftStartsAsTheCentredDescriptor) {
 
 TEST(WarmStart, OrbStartsWithItsOwnBits) {
   const fb::ModelConfig c = fb::registry_model("ORB+Boost-B");
-  const fb::RowMatrixXf g = random_matrix(50, 4, 1, 0.5F);
-  const fb::RowMatrixXf d = random_matrix(50, 256, 2, 1.0F).array().sign().matrix();
+  const fb::RowMatrixXf g = fbtest::gaussian_matrix(50, 4, 1, 0.5F);
+  const fb::RowMatrixXf d = fbtest::gaussian_matrix(50, 256, 2, 1.0F).array().sign().matrix();
   const fb::Booster booster = fb::Booster::from_tensors(c, fb::raw_descriptor_start(c, 3));
   EXPECT_EQ(fb::pack_signs(booster.boost(g, d)), fb::pack_signs(d));
 }

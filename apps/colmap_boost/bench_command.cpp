@@ -2,12 +2,15 @@
 #include <chrono>
 #include <featurebooster/featurebooster.hpp>
 #include <fstream>
+#include <functional>
 #include <iostream>
+#include <memory>
 #include <random>
 #include <sstream>
 
 #include "commands.hpp"
 #include "json_output.hpp"
+#include "torch_baseline.hpp"
 
 namespace {
 
@@ -18,6 +21,8 @@ struct BenchOptions {
   std::string model_config;
   std::vector<int> num_keypoints = {500, 1000, 2000, 4000, 8000};
   int repeats = 10;
+  int num_threads = 1;
+  std::vector<std::string> backends = {"reference", "fast", "int8", "bf16", "libtorch"};
   std::string output_path;
 };
 
@@ -63,39 +68,99 @@ fb::Booster load_for_bench(const BenchOptions& o, std::string& weights) {
   }
 }
 
+double median_ms(const std::function<fb::RowMatrixXf()>& boost, int repeats, Eigen::Index rows) {
+  boost();  // warm-up: first-touch allocations, thread start, caches
+  std::vector<double> ms;
+  for (int r = 0; r < repeats; ++r) {
+    const auto start = std::chrono::steady_clock::now();
+    const fb::RowMatrixXf out = boost();
+    ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
+                     .count());
+    if (out.rows() != rows) throw fb::Error("benchmark produced the wrong number of rows");
+  }
+  std::nth_element(ms.begin(), ms.begin() + static_cast<std::ptrdiff_t>(ms.size() / 2), ms.end());
+  return ms[ms.size() / 2];
+}
+
+// One backend's boost function, or empty with `why` when this build or CPU lacks it.
+std::function<fb::RowMatrixXf(const fb::RowMatrixXf&, const fb::RowMatrixXf&)> backend_runner(
+    const std::string& name, const fb::Booster& booster, const BenchOptions& o, std::string& why,
+    std::string& engine) {
+  if (name == "libtorch") {
+    std::shared_ptr<TorchBaseline> torch =
+        load_torch_baseline(booster.config(), booster.tensors(), o.num_threads, why);
+    if (!torch) return {};
+    engine = "LibTorch";
+    return
+        [torch](const fb::RowMatrixXf& g, const fb::RowMatrixXf& d) { return torch->boost(g, d); };
+  }
+  try {
+    auto b = std::make_shared<fb::Booster>(
+        booster.with_engine({fb::parse_backend(name), o.num_threads}));
+    engine = b->engine_description();
+    return [b](const fb::RowMatrixXf& g, const fb::RowMatrixXf& d) { return b->boost(g, d); };
+  } catch (const fb::Error& e) {
+    why = e.what();
+    return {};
+  }
+}
+
 void run_bench(const BenchOptions& o) {
   std::string weights;
   const fb::Booster booster = load_for_bench(o, weights);
+  const fb::Booster reference = booster.with_engine({fb::Backend::kReference, 1});
+  const bool binary = booster.config().binary;
+  std::cout << "model " << booster.config().name << ", weights " << weights << ", " << o.num_threads
+            << " thread(s)\n";
+  struct Runner {
+    std::string name, engine;
+    std::function<fb::RowMatrixXf(const fb::RowMatrixXf&, const fb::RowMatrixXf&)> boost;
+  };
+  std::vector<Runner> runners;
+  for (const std::string& name : o.backends) {
+    Runner r;
+    r.name = name;
+    std::string why;
+    r.boost = backend_runner(name, booster, o, why, r.engine);
+    if (!r.boost) {
+      std::cout << "  skipping " << name << ": " << why << '\n';
+      continue;
+    }
+    runners.push_back(std::move(r));
+  }
   nlohmann::json results = nlohmann::json::array();
-  std::cout << "model " << booster.config().name << ", weights " << weights << ", 1 thread\n";
   for (int n : o.num_keypoints) {
     fb::RowMatrixXf g, d;
     make_inputs(booster.config(), n, g, d);
-    booster.boost(g, d);  // warm-up
-    std::vector<double> ms;
-    for (int r = 0; r < o.repeats; ++r) {
-      const auto start = std::chrono::steady_clock::now();
-      const fb::RowMatrixXf out = booster.boost(g, d);
-      ms.push_back(
-          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
-              .count());
-      if (out.rows() != n) throw fb::Error("benchmark produced the wrong number of rows");
+    const fb::RowMatrixXf want = reference.boost(g, d);
+    for (const Runner& r : runners) {
+      const fb::RowMatrixXf got = r.boost(g, d);
+      nlohmann::json diff, bits;
+      if (n > 0 && binary) {
+        bits = static_cast<double>(((got.array() >= 0.0F) == (want.array() >= 0.0F)).count()) /
+               static_cast<double>(want.size());
+      } else if (n > 0) {
+        diff = static_cast<double>((got - want).cwiseAbs().maxCoeff());
+      }
+      const double ms = median_ms([&] { return r.boost(g, d); }, o.repeats, n);
+      std::cout << "  " << r.name << " (" << r.engine << ")  " << n << " keypoints: median " << ms
+                << " ms over " << o.repeats << " runs";
+      if (!diff.is_null()) std::cout << ", max |diff| " << diff.get<double>();
+      if (!bits.is_null()) std::cout << ", identical bits " << bits.get<double>();
+      std::cout << '\n';
+      results.push_back({{"backend", r.name},
+                         {"engine", r.engine},
+                         {"num_keypoints", n},
+                         {"median_ms", ms},
+                         {"max_abs_diff", diff},
+                         {"bit_agreement", bits}});
     }
-    std::nth_element(ms.begin(), ms.begin() + static_cast<std::ptrdiff_t>(ms.size() / 2), ms.end());
-    const double median = ms[ms.size() / 2];
-    std::cout << "  reference  " << n << " keypoints: median " << median << " ms over " << o.repeats
-              << " runs\n";
-    results.push_back(
-        {{"backend", "reference"},
-         {"num_keypoints", n},
-         {"median_ms", median},
-         {"max_abs_diff", 0.0},
-         {"bit_agreement", booster.config().binary ? nlohmann::json(1.0) : nlohmann::json()}});
   }
   if (!o.output_path.empty()) {
     write_json_file(o.output_path, nlohmann::json{{"model", booster.config().name},
-                                                  {"threads", 1},
+                                                  {"threads", o.num_threads},
                                                   {"weights", weights},
+                                                  {"isa", fb::cpu_isa_name()},
                                                   {"results", results}});
   }
 }
@@ -116,6 +181,13 @@ void add_bench_command(CLI::App& app) {
   cmd->add_option("--repeats", opts->repeats, "Timed runs per count")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  cmd->add_option("--num_threads", opts->num_threads, "Threads for one boost")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--backend", opts->backends,
+                  "Backends, comma-separated: reference, fast, int8, bf16, libtorch")
+      ->delimiter(',')
+      ->capture_default_str();
   cmd->add_option("--output_path", opts->output_path, "Write the results as JSON");
   cmd->callback([opts] { run_bench(*opts); });
 }

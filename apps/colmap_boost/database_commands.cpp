@@ -26,6 +26,8 @@ void add_boost(CLI::App& app) {
                   "Write the boosted database here and leave the input untouched");
   cmd->add_option("--num_threads", o->num_threads, "Threads (0: one per core)")
       ->capture_default_str();
+  cmd->add_option("--backend", o->backend, "Engine: fast, bf16, int8 or reference")
+      ->capture_default_str();
   cmd->callback([o] {
     o->progress = progress_printer("boost", "images");
     const fb::BoostDatabaseSummary s = fb::boost_database(*o);

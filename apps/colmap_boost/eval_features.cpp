@@ -100,7 +100,11 @@ EvalMethod::EvalMethod(std::string spec) : spec_(std::move(spec)) {
     feature_ = spec_;
     return;
   }
-  booster_ = fb::Booster::load(spec_);
+  // MODEL@BACKEND evaluates one engine, e.g. SIFT+Boost-F@int8 (default: fast).
+  const std::size_t at = spec_.rfind('@');
+  fb::EngineOptions engine;
+  if (at != std::string::npos) engine.backend = fb::parse_backend(spec_.substr(at + 1));
+  booster_ = fb::Booster::load(spec_.substr(0, at), "", engine);
   feature_ = booster_->config().feature;
   if (feature_ != "sift" && feature_ != "orb") {
     throw fb::Error("method '" + spec_ + "' boosts " + feature_ +
@@ -108,7 +112,11 @@ EvalMethod::EvalMethod(std::string spec) : spec_(std::move(spec)) {
   }
 }
 
-std::string EvalMethod::label() const { return booster_ ? booster_->config().name : spec_; }
+std::string EvalMethod::label() const {
+  if (!booster_) return spec_;
+  const fb::Backend b = booster_->engine().backend;
+  return booster_->config().name + (b == fb::Backend::kFast ? "" : " " + fb::backend_name(b));
+}
 
 fb::MatchOptions EvalMethod::default_match_options() const {
   const fb::MatchDefaults d =

@@ -102,7 +102,9 @@ void add_eval_pairs_command(CLI::App& app) {
   cmd->add_option("--image_path", o->image_path, "Folder of the images")
       ->required()
       ->check(CLI::ExistingDirectory);
-  cmd->add_option("--method", o->methods, "sift, rootsift, orb or a model (repeatable)")
+  cmd->add_option("--method", o->methods,
+                  "sift, rootsift, orb or a model, MODEL@int8 | @bf16 | @reference for another "
+                  "engine (repeatable)")
       ->required();
   cmd->add_option("--output_path", o->output_path, "Results JSON")->required();
   cmd->add_option("--ransac_threshold", o->ransac_threshold_px,

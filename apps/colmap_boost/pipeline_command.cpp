@@ -28,6 +28,7 @@ struct PipelineOptions {
   std::string feature_extractor_args;
   std::string mapper_args;
   int num_threads = 0;
+  std::string backend = "fast";
   int overwrite = 0;
 };
 
@@ -112,6 +113,7 @@ void run_pipeline(const PipelineOptions& o) {
     b.model = o.model;
     b.model_config = o.model_config;
     b.num_threads = o.num_threads;
+    b.backend = o.backend;
     b.progress = progress_printer("boost", "images");
     const auto s = fb::boost_database(b);
     std::cout << "boosted " << s.num_images << " images with " << s.state.model << " in "
@@ -177,6 +179,8 @@ void add_pipeline_command(CLI::App& app) {
                   "sift, rootsift, a registry name, .safetensors, .pth or JSON configuration")
       ->required();
   cmd->add_option("--model_config", o->model_config, "Configuration for a .pth");
+  cmd->add_option("--backend", o->backend, "Engine: fast, bf16, int8 or reference")
+      ->capture_default_str();
   cmd->add_option("--database_path", o->database_path,
                   "Start from this database's features (copied) instead of extracting");
   cmd->add_option("--output_path", o->output_path,

@@ -19,6 +19,23 @@ using Size = Size_<int>;
 namespace featurebooster {
 
 class Network;
+namespace fast {
+class FastNetwork;
+}
+
+// Which engine runs the network. All give the reference's outputs within their tolerance:
+// fast (float32 SIMD kernels, chosen for this CPU at run time) within 1e-4; bf16 and int8
+// (reduced-precision weights and products) within their measured quality cost.
+enum class Backend { kReference, kFast, kBFloat16, kInt8 };
+std::string backend_name(Backend backend);       // "reference", "fast", "bf16", "int8"
+Backend parse_backend(const std::string& name);  // throws Error for another name
+// The SIMD target the fast engine uses on this CPU: "avx512", "avx2" or "generic"
+// (FEATUREBOOSTER_ISA=generic|avx2 forces a lower one).
+std::string cpu_isa_name();
+struct EngineOptions {
+  Backend backend = Backend::kFast;
+  int num_threads = 1;  // threads for one image (0: one per core); several images: see colmap_steps
+};
 
 // A loaded FeatureBooster network. Immutable after load: safe to call from many threads.
 class Booster {
@@ -27,11 +44,19 @@ class Booster {
   // authors' .pth checkpoint, or a user JSON configuration naming its weights.
   // `config`: registry name or JSON path overriding the configuration (needed for a .pth
   // whose file name is not a registry name).
-  static Booster load(const std::string& model, const std::string& config = "");
+  static Booster load(const std::string& model, const std::string& config = "",
+                      EngineOptions engine = {});
   // Weights already in memory (e.g. random_weights() or a trainer's); shapes are checked.
-  static Booster from_tensors(const ModelConfig& config, const TensorMap& tensors);
+  static Booster from_tensors(const ModelConfig& config, const TensorMap& tensors,
+                              EngineOptions engine = {});
+  // The same weights on another engine or thread count.
+  Booster with_engine(EngineOptions engine) const;
 
   const ModelConfig& config() const;
+  const EngineOptions& engine() const;
+  const TensorMap& tensors() const;
+  // What actually runs, e.g. "fast float32 (avx512)"; multi-head models run the reference.
+  std::string engine_description() const;
 
   // geometry: N x keypoint_dim (already normalised), descriptors: N x descriptor_dim.
   // Returns N x output_dim: after the last activation and L2 normalisation, before
@@ -49,9 +74,12 @@ class Booster {
                 cv::Size image_size) const;
 
  private:
-  Booster(ModelConfig config, std::shared_ptr<const Network> network);
+  Booster(ModelConfig config, std::shared_ptr<const TensorMap> tensors, EngineOptions engine);
   ModelConfig config_;
+  std::shared_ptr<const TensorMap> tensors_;
   std::shared_ptr<const Network> network_;
+  std::shared_ptr<const fast::FastNetwork> fast_;  // null: the reference engine runs
+  EngineOptions engine_;
 };
 
 }  // namespace featurebooster

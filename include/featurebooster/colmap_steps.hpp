@@ -19,7 +19,8 @@ struct BoostDatabaseOptions {
   std::string output_database_path;  // empty: boost in place
   std::string model;                 // see Booster::load
   std::string model_config;
-  int num_threads = 0;  // 0: one per core
+  int num_threads = 0;           // 0: one per core; images run in parallel, one thread each
+  std::string backend = "fast";  // see parse_backend(): reference, fast, bf16, int8
   Progress progress;
   std::size_t fail_after_images = 0;  // testing aid: throw after this many images (0: never)
 };

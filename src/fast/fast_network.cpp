@@ -1,0 +1,287 @@
+#include "fast/fast_network.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "fast/elementwise.hpp"
+#include "featurebooster/error.hpp"
+#include "parallel.hpp"
+
+namespace featurebooster::fast {
+namespace {
+
+const Tensor& tensor(const TensorMap& t, const std::string& name) {
+  const auto it = t.find(name);
+  if (it == t.end()) throw Error("weights lack tensor '" + name + "'");
+  return it->second;
+}
+
+PackedLinear linear_of(const TensorMap& t, const std::string& prefix, Precision precision) {
+  const Tensor& w = tensor(t, prefix + ".weight");
+  return pack_linear(w.data.data(), tensor(t, prefix + ".bias").data.data(),
+                     static_cast<int>(w.shape[0]), static_cast<int>(w.shape[1]), precision);
+}
+
+std::vector<PackedLinear> mlp_of(const TensorMap& t, const std::string& prefix,
+                                 std::size_t linear_layers, Precision precision) {
+  std::vector<PackedLinear> m;
+  for (std::size_t i = 0; i < linear_layers; ++i)
+    m.push_back(linear_of(t, prefix + "." + std::to_string(2 * i), precision));
+  return m;
+}
+
+int widest(const std::vector<PackedLinear>& layers) {
+  int w = 0;
+  for (const auto& l : layers) w = std::max(w, l.out);
+  return w;
+}
+
+// tanh(y) = 1 - 2 / (e^2y + 1) on |y|, with its Taylor series near 0 where that cancels.
+void tanh_in_place(Isa isa, float* y, std::size_t n, float* scratch) {
+  for (std::size_t i = 0; i < n; ++i) scratch[i] = 2.0F * std::abs(y[i]);
+  exp_in_place(isa, scratch, n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const float a = std::abs(y[i]);
+    const float t = a < 1e-3F ? a - a * a * a / 3.0F : 1.0F - 2.0F / (scratch[i] + 1.0F);
+    y[i] = std::copysign(t, y[i]);
+  }
+}
+
+void sigmoid_in_place(Isa isa, float* y, std::size_t n) {
+  for (std::size_t i = 0; i < n; ++i) y[i] = -y[i];
+  exp_in_place(isa, y, n);
+  for (std::size_t i = 0; i < n; ++i) y[i] = 1.0F / (1.0F + y[i]);
+}
+
+}  // namespace
+
+// Per-thread buffers of one tile, grown on first use and reused by later calls.
+struct FastNetwork::Scratch {
+  std::vector<float> a, b, k, v;
+  void reserve(std::size_t hidden, std::size_t dim) {
+    if (a.size() < hidden) a.resize(hidden), b.resize(hidden);
+    if (k.size() < dim) k.resize(dim), v.resize(dim);
+  }
+};
+
+bool FastNetwork::supports(const ModelConfig& config) {
+  return config.attention == Attention::kAFT;
+}
+
+FastNetwork::FastNetwork(const ModelConfig& config, const TensorMap& tensors, Precision precision,
+                         Isa isa)
+    : config_(config), precision_(precision), isa_(isa) {
+  if (!supports(config)) throw Error("the fast engine runs attention-free (AFT) models only");
+  if (!isa_supported(isa) || !precision_supported(isa, precision)) {
+    throw Error(precision_name(precision) + " is not available on " + isa_name(isa) +
+                " for this CPU");
+  }
+  keypoint_encoder_ =
+      mlp_of(tensors, "kenc.encoder", config.keypoint_encoder.size() + 1, Precision::kFloat32);
+  if (!config.descriptor_encoder.empty()) {
+    descriptor_encoder_ =
+        mlp_of(tensors, "denc.encoder", config.descriptor_encoder.size() + 1, precision);
+  }
+  const auto norm = [&](const std::string& prefix) {
+    return Norm{tensor(tensors, prefix + ".weight").data, tensor(tensors, prefix + ".bias").data};
+  };
+  input_norm_ = norm("layer_norm");
+  for (int l = 0; l < config.attentional_layers; ++l) {
+    const std::string p = "attn_proj.layers." + std::to_string(l);
+    Layer t;
+    t.query = linear_of(tensors, p + ".attn.query", precision);
+    t.key = linear_of(tensors, p + ".attn.key", precision);
+    t.value = linear_of(tensors, p + ".attn.value", precision);
+    t.proj = linear_of(tensors, p + ".attn.proj", precision);
+    t.ffn_in = linear_of(tensors, p + ".ffn.mlp.0", precision);
+    t.ffn_out = linear_of(tensors, p + ".ffn.mlp.2", precision);
+    t.attn_norm = norm(p + ".attn.layer_norm");
+    t.ffn_norm = norm(p + ".ffn.layer_norm");
+    layers_.push_back(std::move(t));
+  }
+  final_proj_ = linear_of(tensors, "final_proj", precision);
+}
+
+// out (rows x width of the last layer) += mlp(in): ReLU between layers, none after the last.
+void FastNetwork::mlp(const std::vector<PackedLinear>& layers, const float* in, int in_stride,
+                      int rows, float* out, int out_stride, Scratch& s) const {
+  const float* x = in;
+  int x_stride = in_stride;
+  for (std::size_t i = 0; i < layers.size(); ++i) {
+    const PackedLinear& l = layers[i];
+    if (i + 1 == layers.size()) {
+      linear(isa_, l, x, rows, x_stride, out, out_stride, Activation::kNone, out, out_stride);
+      return;
+    }
+    float* y = (i % 2 == 0) ? s.a.data() : s.b.data();
+    linear(isa_, l, x, rows, x_stride, y, l.out, Activation::kReLU);
+    x = y;
+    x_stride = l.out;
+  }
+}
+
+void FastNetwork::layer_norm(const Norm& norm, float* x, int rows) const {
+  const int d = config_.descriptor_dim;
+  for (int r = 0; r < rows; ++r) {
+    float* row = x + static_cast<std::ptrdiff_t>(r) * d;
+    float mean = 0.0F;
+    for (int c = 0; c < d; ++c) mean += row[c];
+    mean /= static_cast<float>(d);
+    float var = 0.0F;
+    for (int c = 0; c < d; ++c) {
+      row[c] -= mean;
+      var += row[c] * row[c];
+    }
+    const float inv = 1.0F / std::sqrt(var / static_cast<float>(d) + config_.layer_norm_eps);
+    for (int c = 0; c < d; ++c) row[c] = row[c] * inv * norm.gamma[c] + norm.beta[c];
+  }
+}
+
+// x = descriptors + descriptor_encoder(descriptors) + keypoint_encoder(geometry), normalised.
+void FastNetwork::self_boost(const float* geometry, const float* descriptors, int rows, float* x,
+                             Scratch& s) const {
+  const int d = config_.descriptor_dim;
+  std::copy(descriptors, descriptors + static_cast<std::ptrdiff_t>(rows) * d, x);
+  if (!descriptor_encoder_.empty()) mlp(descriptor_encoder_, descriptors, d, rows, x, d, s);
+  mlp(keypoint_encoder_, geometry, config_.keypoint_dim, rows, x, d, s);
+  if (!layers_.empty()) layer_norm(input_norm_, x, rows);
+}
+
+// The queries of a tile, and its share of the AFT pool: per channel the largest key, the sum
+// of e^(key - largest) and of e^(key - largest) * value over the tile's rows.
+void FastNetwork::keys_values(std::size_t layer, const float* x, int rows, float* q,
+                              float* pool_max, float* pool_sum, float* pool_acc, Scratch& s) const {
+  const Layer& t = layers_[layer];
+  const int d = config_.descriptor_dim;
+  linear(isa_, t.query, x, rows, d, q, d, Activation::kNone);
+  linear(isa_, t.key, x, rows, d, s.k.data(), d, Activation::kNone);
+  linear(isa_, t.value, x, rows, d, s.v.data(), d, Activation::kNone);
+  std::fill(pool_max, pool_max + d, -std::numeric_limits<float>::infinity());
+  for (int r = 0; r < rows; ++r)
+    for (int c = 0; c < d; ++c) pool_max[c] = std::max(pool_max[c], s.k[r * d + c]);
+  for (int r = 0; r < rows; ++r)
+    for (int c = 0; c < d; ++c) s.k[r * d + c] -= pool_max[c];
+  exp_in_place(isa_, s.k.data(), static_cast<std::size_t>(rows) * d);
+  std::fill(pool_sum, pool_sum + d, 0.0F);
+  std::fill(pool_acc, pool_acc + d, 0.0F);
+  for (int r = 0; r < rows; ++r) {
+    for (int c = 0; c < d; ++c) {
+      pool_sum[c] += s.k[r * d + c];
+      pool_acc[c] += s.k[r * d + c] * s.v[r * d + c];
+    }
+  }
+}
+
+// The rest of the layer: sigmoid(q) gates the pool, projection, residual, norm, feed-forward.
+void FastNetwork::cross_boost(std::size_t layer, const float* pooled, const float* q, int rows,
+                              float* x, Scratch& s) const {
+  const Layer& t = layers_[layer];
+  const int d = config_.descriptor_dim;
+  float* gated = s.k.data();
+  const auto n = static_cast<std::size_t>(rows) * d;
+  std::copy(q, q + n, gated);
+  sigmoid_in_place(isa_, gated, n);
+  for (int r = 0; r < rows; ++r)
+    for (int c = 0; c < d; ++c) gated[r * d + c] *= pooled[c];
+  linear(isa_, t.proj, gated, rows, d, x, d, Activation::kNone, x, d);
+  layer_norm(t.attn_norm, x, rows);
+  linear(isa_, t.ffn_in, x, rows, d, s.a.data(), t.ffn_in.out, Activation::kReLU);
+  linear(isa_, t.ffn_out, s.a.data(), rows, t.ffn_in.out, x, d, Activation::kNone, x, d);
+  layer_norm(t.ffn_norm, x, rows);
+}
+
+void FastNetwork::finish(const float* x, int rows, float* out, Scratch& s) const {
+  const int w = config_.output_dim;
+  const auto n = static_cast<std::size_t>(rows) * w;
+  linear(isa_, final_proj_, x, rows, config_.descriptor_dim, out, w, Activation::kNone);
+  switch (config_.last_activation) {
+    case featurebooster::Activation::kNone:
+      break;
+    case featurebooster::Activation::kReLU:
+      for (std::size_t i = 0; i < n; ++i) out[i] = std::max(out[i], 0.0F);
+      break;
+    case featurebooster::Activation::kSigmoid:
+      sigmoid_in_place(isa_, out, n);
+      break;
+    case featurebooster::Activation::kTanh:
+      tanh_in_place(isa_, out, n, s.a.data());
+      break;
+  }
+  if (!config_.l2_normalization) return;
+  for (int r = 0; r < rows; ++r) {
+    float* row = out + static_cast<std::ptrdiff_t>(r) * w;
+    float norm = 0.0F;
+    for (int c = 0; c < w; ++c) norm += row[c] * row[c];
+    // torch.nn.functional.normalize divides by max(norm, 1e-12).
+    const float inv = 1.0F / std::max(std::sqrt(norm), 1e-12F);
+    for (int c = 0; c < w; ++c) row[c] *= inv;
+  }
+}
+
+void FastNetwork::forward(const float* geometry, const float* descriptors, int n, float* out,
+                          int threads) const {
+  if (n <= 0) return;
+  const int d = config_.descriptor_dim;
+  const int tiles = (n + kTileRows - 1) / kTileRows;
+  std::size_t hidden = static_cast<std::size_t>(std::max(
+      {widest(keypoint_encoder_), widest(descriptor_encoder_), 2 * d, config_.output_dim}));
+  hidden *= kTileRows;
+  const std::size_t dim = static_cast<std::size_t>(kTileRows) * d;
+  std::vector<float> x(static_cast<std::size_t>(n) * d), q(layers_.empty() ? 0 : x.size());
+  const auto per_tile = static_cast<std::size_t>(tiles) * d;
+  std::vector<float> pool_max(per_tile), pool_sum(per_tile), pool_acc(per_tile), pooled(d);
+  const auto run = [&](const std::function<void(int, int, Scratch&)>& body) {
+    featurebooster::detail::parallel_for(static_cast<std::size_t>(tiles), threads,
+                                         [&](std::size_t tile) {
+                                           thread_local Scratch s;
+                                           s.reserve(hidden, dim);
+                                           const int r0 = static_cast<int>(tile) * kTileRows;
+                                           body(r0, std::min(kTileRows, n - r0), s);
+                                         });
+  };
+  const auto rows_of = [&](std::vector<float>& m, int r0) {
+    return m.data() + static_cast<std::ptrdiff_t>(r0) * d;
+  };
+  const auto keys_values_of = [&](std::size_t layer, int r0, int rows, Scratch& s) {
+    const std::ptrdiff_t p = static_cast<std::ptrdiff_t>(r0 / kTileRows) * d;
+    keys_values(layer, rows_of(x, r0), rows, rows_of(q, r0), pool_max.data() + p,
+                pool_sum.data() + p, pool_acc.data() + p, s);
+  };
+  const auto finish_tile = [&](int r0, int rows, Scratch& s) {
+    finish(rows_of(x, r0), rows, out + static_cast<std::ptrdiff_t>(r0) * config_.output_dim, s);
+  };
+  run([&](int r0, int rows, Scratch& s) {
+    self_boost(geometry + static_cast<std::ptrdiff_t>(r0) * config_.keypoint_dim,
+               descriptors + static_cast<std::ptrdiff_t>(r0) * d, rows, rows_of(x, r0), s);
+    if (layers_.empty()) {
+      finish_tile(r0, rows, s);
+    } else {
+      keys_values_of(0, r0, rows, s);
+    }
+  });
+  for (std::size_t l = 0; l < layers_.size(); ++l) {
+    // Tiles' pools combined in tile order: the same sums whatever the thread count.
+    for (int c = 0; c < d; ++c) {
+      float largest = -std::numeric_limits<float>::infinity();
+      for (int t = 0; t < tiles; ++t) largest = std::max(largest, pool_max[t * d + c]);
+      float sum = 0.0F, acc = 0.0F;
+      for (int t = 0; t < tiles; ++t) {
+        const float w = std::exp(pool_max[t * d + c] - largest);
+        sum += pool_sum[t * d + c] * w;
+        acc += pool_acc[t * d + c] * w;
+      }
+      pooled[c] = acc / sum;
+    }
+    run([&](int r0, int rows, Scratch& s) {
+      cross_boost(l, pooled.data(), rows_of(q, r0), rows, rows_of(x, r0), s);
+      if (l + 1 < layers_.size()) {
+        keys_values_of(l + 1, r0, rows, s);
+      } else {
+        finish_tile(r0, rows, s);
+      }
+    });
+  }
+}
+
+}  // namespace featurebooster::fast

@@ -1,0 +1,57 @@
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+// Dense kernels of the fast engine: y = act(x * W^T + b) [+ residual] over a tile of rows,
+// with W packed once per precision. One binary carries a portable version, an AVX2+FMA one
+// and an AVX-512 one (F, BW, VL, plus BF16 and VNNI for the reduced-precision weights); the
+// best one the CPU supports is chosen at run time (like faiss's per-ISA hamming kernels).
+namespace featurebooster::fast {
+
+enum class Isa { kGeneric, kAvx2, kAvx512 };
+enum class Precision { kFloat32, kBFloat16, kInt8 };
+
+// The best ISA of this CPU, or the one forced by FEATUREBOOSTER_ISA=generic|avx2|avx512
+// (lower only: asking for more than the CPU has throws featurebooster::Error).
+Isa detect_isa();
+bool isa_supported(Isa isa);
+// avx512 reduced precision also needs AVX512-BF16 / AVX512-VNNI; AVX2 uses AVX-VNNI when
+// present, else a slower exact emulation; generic is always exact scalar code.
+bool precision_supported(Isa isa, Precision precision);
+std::string isa_name(Isa isa);
+std::string precision_name(Precision precision);
+
+// A torch.nn.Linear (weight out x in, row-major; bias out) packed for one precision.
+// Float32: W^T, out padded to a multiple of 16, zeros in the padding.
+// BFloat16: pairs of consecutive inputs interleaved per output (the vdpbf16ps layout),
+//   round-to-nearest-even from the float weights; in padded to even.
+// Int8: symmetric per-output-channel scales (max |w| / 127), quads of consecutive inputs
+//   interleaved per output (the vpdpbusd layout), in padded to a multiple of 4, plus the
+//   column sums needed for unsigned activations; activations are quantised per row
+//   (max |x| / 127, offset by 128) inside the kernel.
+struct PackedLinear {
+  int in = 0, out = 0;
+  int in_padded = 0, out_padded = 0;
+  Precision precision = Precision::kFloat32;
+  std::vector<float> bias;               // out_padded, zeros in the padding
+  std::vector<float> f32;                // kFloat32: in x out_padded
+  std::vector<std::uint16_t> bf16;       // kBFloat16: (in_padded / 2) x out_padded x 2
+  std::vector<std::int8_t> i8;           // kInt8: (in_padded / 4) x out_padded x 4
+  std::vector<float> scale;              // kInt8: out_padded, per output channel
+  std::vector<std::int32_t> column_sum;  // kInt8: out_padded, sum over inputs of the int8 weights
+};
+PackedLinear pack_linear(const float* weight, const float* bias, int out, int in,
+                         Precision precision);
+
+enum class Activation { kNone, kReLU };
+
+// y[r, 0..out) = act(sum_k x[r, k] * W[o, k] + b[o]) (+ residual[r, o] when residual is not
+// null, added after the activation) for r < rows. Row strides are in floats; y may not alias
+// x, it may alias residual. Any rows >= 0 (tails handled), any in/out.
+void linear(Isa isa, const PackedLinear& w, const float* x, int rows, int x_stride, float* y,
+            int y_stride, Activation activation, const float* residual = nullptr,
+            int residual_stride = 0);
+
+}  // namespace featurebooster::fast

@@ -1,0 +1,260 @@
+// AVX-512 kernels (compiled with -mavx512*, called only after a CPU check). A microkernel
+// holds kRows x 32 outputs in 16 zmm accumulators and walks the whole input: each step loads
+// two vectors of packed W (streamed from L2) and broadcasts one x value (or bf16 pair, or
+// uint8 quad) per row from the row block, which stays in L1.
+#include <immintrin.h>
+
+#include <algorithm>
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <utility>
+#include <vector>
+
+#include "fast/kernels_internal.hpp"
+
+namespace featurebooster::fast::detail {
+namespace {
+
+constexpr int kRows = 8;  // rows per microkernel
+constexpr int kVecs = 2;  // 16-float vectors per microkernel row (32 columns)
+constexpr int kLanes = 16;
+constexpr std::ptrdiff_t kVecBf16 = std::ptrdiff_t{kLanes} * 2;  // bf16 weights per vector
+constexpr std::ptrdiff_t kVecInt8 = std::ptrdiff_t{kLanes} * 4;  // int8 weights per vector
+
+// GCC 12's unmasked forms of these start from _mm512_undefined_*(), which trips
+// -Wmaybe-uninitialized (GCC PR 105593); the zero-masked forms with every lane on are the same
+// instructions.
+constexpr __mmask16 kAll = 0xFFFF;
+__m512 max_ps(__m512 a, __m512 b) { return _mm512_maskz_max_ps(kAll, a, b); }
+__m512 to_float(__m512i v) { return _mm512_maskz_cvtepi32_ps(kAll, v); }
+__m512i to_int(__m512 v) { return _mm512_maskz_cvtps_epi32(kAll, v); }
+__m512i clamp_epi32(__m512i v, int lo, int hi) {
+  v = _mm512_maskz_max_epi32(kAll, v, _mm512_set1_epi32(lo));
+  return _mm512_maskz_min_epi32(kAll, v, _mm512_set1_epi32(hi));
+}
+__m128i to_bytes(__m512i v) { return _mm512_maskz_cvtepi32_epi8(kAll, v); }  // truncating
+
+// One row block: the rows' x (and for bf16 / int8 their converted copy) and where y goes.
+struct Block {
+  const PackedLinear* w = nullptr;
+  const LinearArgs* a = nullptr;
+  int row = 0;                     // first row of the block
+  std::int32_t* packed = nullptr;  // bf16 pairs / uint8 quads, one row per packed_stride
+  int packed_stride = 0;
+  std::array<float, kRows> scale{};  // int8: per-row activation scales
+};
+
+__mmask16 lane_mask(int n) {
+  if (n >= kLanes) return 0xFFFF;
+  return n <= 0 ? 0 : static_cast<__mmask16>((1U << n) - 1U);
+}
+
+const float* x_row(const Block& b, int r) {
+  return b.a->x + static_cast<std::ptrdiff_t>(b.row + r) * b.a->x_stride;
+}
+
+// act(acc) (+ residual) into rows [row, row + M), columns [col, col + 16 * NV) cut at out. The
+// residual is read before y is written, so it may alias y.
+template <int M, int NV>
+void store(const Block& b, int col, __m512 (&acc)[M][NV]) {
+  const LinearArgs& a = *b.a;
+  for (int i = 0; i < M; ++i) {
+    const std::ptrdiff_t row = b.row + i;
+    for (int j = 0; j < NV; ++j) {
+      const int c = col + kLanes * j;
+      const __mmask16 mask = lane_mask(b.w->out - c);
+      __m512 v = acc[i][j];
+      if (a.relu) v = max_ps(_mm512_setzero_ps(), v);  // NaN propagates, as in generic
+      if (a.residual) {
+        v = _mm512_add_ps(v, _mm512_maskz_loadu_ps(mask, a.residual + row * a.residual_stride + c));
+      }
+      _mm512_mask_storeu_ps(a.y + row * a.y_stride + c, mask, v);
+    }
+  }
+}
+
+struct F32 {
+  static int packed_stride(const PackedLinear& /*w*/) { return 0; }
+  static void prepare(Block& /*b*/, int /*m*/) {}
+
+  template <int M, int NV>
+  static void run(const Block& b, int col) {
+    const PackedLinear& w = *b.w;
+    __m512 acc[M][NV];
+    for (int j = 0; j < NV; ++j) {
+      const __m512 bias = _mm512_loadu_ps(w.bias.data() + col + kLanes * std::ptrdiff_t{j});
+      for (int i = 0; i < M; ++i) acc[i][j] = bias;
+    }
+    const float* x[M];
+    for (int i = 0; i < M; ++i) x[i] = x_row(b, i);
+    const float* wk = w.f32.data() + col;
+    const int in = w.in;
+    for (int k = 0; k < in; ++k, wk += w.out_padded) {
+      __m512 wv[NV];
+      for (int j = 0; j < NV; ++j) wv[j] = _mm512_loadu_ps(wk + kLanes * std::ptrdiff_t{j});
+      for (int i = 0; i < M; ++i) {
+        const __m512 xv = _mm512_set1_ps(x[i][k]);
+        for (int j = 0; j < NV; ++j) acc[i][j] = _mm512_fmadd_ps(xv, wv[j], acc[i][j]);
+      }
+    }
+    store<M, NV>(b, col, acc);
+  }
+};
+
+// x rounded to bf16 pairs (round to nearest even, zero padded), as one int32 per pair.
+struct Bf16 {
+  static int packed_stride(const PackedLinear& w) { return round_up(w.in, 2 * kLanes) / 2; }
+
+  static void prepare(Block& b, int m) {
+    const int in = b.w->in;
+    for (int r = 0; r < m; ++r) {
+      const float* x = x_row(b, r);
+      std::int32_t* dst = b.packed + static_cast<std::ptrdiff_t>(r) * b.packed_stride;
+      for (int k = 0; k < in; k += 2 * kLanes, dst += kLanes) {
+        const __m512 lo = _mm512_maskz_loadu_ps(lane_mask(in - k), x + k);
+        const __m512 hi = _mm512_maskz_loadu_ps(lane_mask(in - k - kLanes), x + k + kLanes);
+        _mm512_storeu_si512(dst, reinterpret_cast<__m512i>(_mm512_cvtne2ps_pbh(hi, lo)));
+      }
+    }
+  }
+
+  template <int M, int NV>
+  static void run(const Block& b, int col) {
+    const PackedLinear& w = *b.w;
+    __m512 acc[M][NV];
+    for (int j = 0; j < NV; ++j) {
+      const __m512 bias = _mm512_loadu_ps(w.bias.data() + col + kLanes * std::ptrdiff_t{j});
+      for (int i = 0; i < M; ++i) acc[i][j] = bias;
+    }
+    const std::uint16_t* wk = w.bf16.data() + static_cast<std::ptrdiff_t>(col) * 2;
+    const std::ptrdiff_t w_step = static_cast<std::ptrdiff_t>(w.out_padded) * 2;
+    const int pairs = w.in_padded / 2;
+    for (int kp = 0; kp < pairs; ++kp, wk += w_step) {
+      __m512bh wv[NV];
+      for (int j = 0; j < NV; ++j) {
+        wv[j] = reinterpret_cast<__m512bh>(_mm512_loadu_si512(wk + kVecBf16 * j));
+      }
+      for (int i = 0; i < M; ++i) {
+        const __m512i xv = _mm512_set1_epi32(b.packed[i * b.packed_stride + kp]);
+        for (int j = 0; j < NV; ++j) {
+          acc[i][j] = _mm512_dpbf16_ps(acc[i][j], reinterpret_cast<__m512bh>(xv), wv[j]);
+        }
+      }
+    }
+    store<M, NV>(b, col, acc);
+  }
+};
+
+// x quantised per row to uint8 (q = round(x / scale) + 128), as one int32 per quad.
+struct Int8 {
+  static int packed_stride(const PackedLinear& w) { return round_up(w.in, kLanes) / 4; }
+
+  static void prepare(Block& b, int m) {
+    const int in = b.w->in;
+    for (int r = 0; r < m; ++r) {
+      const float* x = x_row(b, r);
+      __m512 max_abs = _mm512_setzero_ps();
+      for (int k = 0; k < in; k += kLanes) {
+        max_abs = max_ps(max_abs, _mm512_abs_ps(_mm512_maskz_loadu_ps(lane_mask(in - k), x + k)));
+      }
+      alignas(64) float lanes[kLanes];
+      _mm512_store_ps(lanes, max_abs);
+      const float top = *std::max_element(lanes, lanes + kLanes);
+      const float scale = top > 0.0F ? top / 127.0F : 1.0F;  // as int8_row_scale()
+      b.scale[r] = scale;
+      const __m512 scale_v = _mm512_set1_ps(scale);
+      auto* dst = reinterpret_cast<std::uint8_t*>(b.packed +
+                                                  static_cast<std::ptrdiff_t>(r) * b.packed_stride);
+      for (int k = 0; k < in; k += kLanes) {
+        const __m512 v = _mm512_maskz_loadu_ps(lane_mask(in - k), x + k);  // padding -> 128
+        __m512i q = clamp_epi32(to_int(_mm512_div_ps(v, scale_v)), -127, 127);
+        q = _mm512_add_epi32(q, _mm512_set1_epi32(128));
+        _mm_storeu_si128(reinterpret_cast<__m128i*>(dst + k), to_bytes(q));
+      }
+    }
+  }
+
+  template <int M, int NV>
+  static void run(const Block& b, int col) {
+    const PackedLinear& w = *b.w;
+    __m512i acc[M][NV];
+    for (int i = 0; i < M; ++i) {
+      for (int j = 0; j < NV; ++j) acc[i][j] = _mm512_setzero_si512();
+    }
+    const std::int8_t* wk = w.i8.data() + static_cast<std::ptrdiff_t>(col) * 4;
+    const std::ptrdiff_t w_step = static_cast<std::ptrdiff_t>(w.out_padded) * 4;
+    const int quads = w.in_padded / 4;
+    for (int kq = 0; kq < quads; ++kq, wk += w_step) {
+      __m512i wv[NV];
+      for (int j = 0; j < NV; ++j) wv[j] = _mm512_loadu_si512(wk + kVecInt8 * j);
+      for (int i = 0; i < M; ++i) {
+        const __m512i xv = _mm512_set1_epi32(b.packed[i * b.packed_stride + kq]);
+        for (int j = 0; j < NV; ++j) acc[i][j] = _mm512_dpbusd_epi32(acc[i][j], xv, wv[j]);
+      }
+    }
+    // (acc - 128 * column_sum) * scale_row * scale_w + bias, as in the generic kernel.
+    __m512 out[M][NV];
+    for (int j = 0; j < NV; ++j) {
+      const int c = col + kLanes * j;
+      const __m512i offset =
+          _mm512_mullo_epi32(_mm512_loadu_si512(w.column_sum.data() + c), _mm512_set1_epi32(128));
+      const __m512 scale_w = _mm512_loadu_ps(w.scale.data() + c);
+      const __m512 bias = _mm512_loadu_ps(w.bias.data() + c);
+      for (int i = 0; i < M; ++i) {
+        const __m512 centred = to_float(_mm512_sub_epi32(acc[i][j], offset));
+        const __m512 scale = _mm512_mul_ps(_mm512_set1_ps(b.scale[i]), scale_w);
+        out[i][j] = _mm512_fmadd_ps(centred, scale, bias);
+      }
+    }
+    store<M, NV>(b, col, out);
+  }
+};
+
+using BlockFn = void (*)(const Block&, int);
+
+// The microkernel for every (rows, vectors) tail shape: entry (m - 1) * kVecs + nv - 1.
+template <class K, std::size_t... I>
+constexpr std::array<BlockFn, sizeof...(I)> make_table(std::index_sequence<I...> /*unused*/) {
+  return {{&K::template run<static_cast<int>(I) / kVecs + 1, static_cast<int>(I) % kVecs + 1>...}};
+}
+
+template <class K>
+void run(const PackedLinear& w, const LinearArgs& a) {
+  static constexpr auto kTable = make_table<K>(std::make_index_sequence<kRows * kVecs>{});
+  // Per-thread scratch for the converted row block: grows once, no allocation per call.
+  thread_local std::vector<std::int32_t> scratch;
+  Block b;
+  b.w = &w;
+  b.a = &a;
+  b.packed_stride = K::packed_stride(w);
+  scratch.resize(std::max<std::size_t>(scratch.size(), std::size_t{kRows} * b.packed_stride));
+  b.packed = scratch.data();
+  for (int row = 0; row < a.rows; row += kRows) {
+    const int m = std::min(kRows, a.rows - row);
+    b.row = row;
+    K::prepare(b, m);
+    for (int col = 0; col < w.out; col += kVecs * kLanes) {
+      const int nv = std::min(kVecs, (w.out_padded - col) / kLanes);
+      kTable[(m - 1) * kVecs + nv - 1](b, col);
+    }
+  }
+}
+
+}  // namespace
+
+void linear_avx512(const PackedLinear& w, const LinearArgs& args) {
+  switch (w.precision) {
+    case Precision::kFloat32:
+      run<F32>(w, args);
+      break;
+    case Precision::kBFloat16:
+      run<Bf16>(w, args);
+      break;
+    case Precision::kInt8:
+      run<Int8>(w, args);
+      break;
+  }
+}
+
+}  // namespace featurebooster::fast::detail

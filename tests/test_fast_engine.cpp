@@ -1,0 +1,173 @@
+// The fast engine against the reference engine: every backend, every ISA this CPU has, sizes
+// around the tile edges, thread counts; plus the Booster-level backend selection.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include "fast/elementwise.hpp"
+#include "fast/fast_network.hpp"
+#include "featurebooster/featurebooster.hpp"
+#include "network.hpp"
+#include "test_support.hpp"
+
+namespace fb = featurebooster;
+namespace fast = featurebooster::fast;
+
+namespace {
+
+constexpr int kTile = fast::FastNetwork::kTileRows;
+
+struct Inputs {
+  fb::RowMatrixXf geometry, descriptors;
+};
+
+// Realistic inputs: positions in [-0.7, 0.7], scales and angles, descriptors in the recipe.
+Inputs inputs_for(const fb::ModelConfig& c, int n, unsigned seed) {
+  Inputs in;
+  in.geometry = fbtest::uniform_matrix(n, c.keypoint_dim, seed) * 0.7F;
+  if (c.descriptor_input == fb::DescriptorInput::kBitsPlusMinusOne) {
+    in.descriptors = fbtest::uniform_matrix(n, c.descriptor_dim, seed + 1).array().sign().matrix();
+  } else {
+    in.descriptors = fbtest::uniform_matrix(n, c.descriptor_dim, seed + 1).cwiseAbs();
+    for (Eigen::Index i = 0; i < n; ++i) in.descriptors.row(i).normalize();
+  }
+  return in;
+}
+
+std::vector<fast::Isa> isas() {
+  std::vector<fast::Isa> out;
+  for (fast::Isa i : {fast::Isa::kGeneric, fast::Isa::kAvx2, fast::Isa::kAvx512})
+    if (fast::isa_supported(i)) out.push_back(i);
+  return out;
+}
+
+fb::RowMatrixXf run_fast(const fast::FastNetwork& f, const fb::ModelConfig& c, const Inputs& in,
+                         int threads) {
+  fb::RowMatrixXf out(in.descriptors.rows(), c.output_dim);
+  f.forward(in.geometry.data(), in.descriptors.data(), static_cast<int>(in.descriptors.rows()),
+            out.data(), threads);
+  return out;
+}
+
+double bit_agreement(const fb::RowMatrixXf& a, const fb::RowMatrixXf& b) {
+  if (a.size() == 0) return 1.0;
+  return static_cast<double>(((a.array() >= 0.0F) == (b.array() >= 0.0F)).count()) /
+         static_cast<double>(a.size());
+}
+
+struct Case {
+  const char* model;
+  fast::Precision precision;
+  double max_abs;   // float outputs
+  double min_bits;  // binary outputs: fraction of identical signs
+};
+
+// Reduced precision is checked loosely here; its effect on matching is what eval_hpatches
+// measures (README, model cards).
+const Case kCases[] = {
+    {"SIFT+Boost-F", fast::Precision::kFloat32, 1e-4, 0.999},
+    {"SIFT+Boost-B", fast::Precision::kFloat32, 1e-4, 0.999},
+    {"ORB+Boost-B", fast::Precision::kFloat32, 1e-4, 0.999},
+    {"SIFT+Boost-F", fast::Precision::kBFloat16, 3e-2, 0.0},
+    {"SIFT+Boost-B", fast::Precision::kBFloat16, 1.0, 0.97},
+    {"ORB+Boost-B", fast::Precision::kBFloat16, 1.0, 0.97},
+    {"SIFT+Boost-F", fast::Precision::kInt8, 5e-2, 0.0},
+    {"SIFT+Boost-B", fast::Precision::kInt8, 1.0, 0.95},
+    {"ORB+Boost-B", fast::Precision::kInt8, 1.0, 0.95},
+};
+
+}  // namespace
+
+TEST(FastEngine, EveryBackendAndIsaMatchesTheReferenceAtAwkwardSizes) {
+  for (const Case& k : kCases) {
+    const fb::ModelConfig c = fb::registry_model(k.model);
+    const fb::TensorMap w = fb::random_weights(c, 11);
+    const fb::Network reference(c, w);
+    for (fast::Isa isa : isas()) {
+      if (!fast::precision_supported(isa, k.precision)) continue;
+      const fast::FastNetwork f(c, w, k.precision, isa);
+      // 9000 (many tiles, large pools) once per model and ISA: the reference is slow there.
+      const bool full = k.precision == fast::Precision::kFloat32;
+      for (int n : {0, 1, 7, kTile - 1, kTile, kTile + 1, full ? 9000 : 2 * kTile + 5}) {
+        const Inputs in = inputs_for(c, n, static_cast<unsigned>(n) + 3);
+        const fb::RowMatrixXf want = reference.forward(in.geometry, in.descriptors);
+        const fb::RowMatrixXf got = run_fast(f, c, in, 2);
+        const std::string what = std::string(k.model) + " " + fast::precision_name(k.precision) +
+                                 " on " + fast::isa_name(isa) + ", n = " + std::to_string(n);
+        ASSERT_EQ(got.rows(), n) << what;
+        if (n == 0) continue;
+        if (c.binary) {
+          EXPECT_GE(bit_agreement(got, want), k.min_bits) << what;
+        }
+        if (!c.binary || k.precision == fast::Precision::kFloat32) {
+          EXPECT_LE((got - want).cwiseAbs().maxCoeff(), k.max_abs) << what;
+        }
+      }
+    }
+  }
+}
+
+TEST(FastEngine, OutputDoesNotDependOnTheThreadCount) {
+  const fb::ModelConfig c = fb::registry_model("SIFT+Boost-F");
+  const fb::TensorMap w = fb::random_weights(c, 4);
+  const Inputs in = inputs_for(c, 5 * kTile + 3, 9);
+  for (fast::Isa isa : isas()) {
+    const fast::FastNetwork f(c, w, fast::Precision::kFloat32, isa);
+    const fb::RowMatrixXf one = run_fast(f, c, in, 1);
+    EXPECT_EQ(run_fast(f, c, in, 2), one) << fast::isa_name(isa);
+    EXPECT_EQ(run_fast(f, c, in, 3), one) << fast::isa_name(isa);
+  }
+}
+
+TEST(FastEngine, NoAttentionLayersAndOtherActivations) {
+  fb::ModelConfig c = fb::registry_model("SIFT+Boost-F");
+  c.attentional_layers = 0;
+  c.descriptor_encoder.clear();
+  c.last_activation = fb::Activation::kSigmoid;
+  const fb::TensorMap w = fb::random_weights(c, 2);
+  const Inputs in = inputs_for(c, 100, 1);
+  const fb::RowMatrixXf want = fb::Network(c, w).forward(in.geometry, in.descriptors);
+  for (fast::Isa isa : isas()) {
+    const fast::FastNetwork f(c, w, fast::Precision::kFloat32, isa);
+    EXPECT_LE((run_fast(f, c, in, 1) - want).cwiseAbs().maxCoeff(), 1e-5F) << fast::isa_name(isa);
+  }
+}
+
+TEST(FastEngine, ExpIsAccurateOnEveryIsa) {
+  std::vector<float> x;
+  for (float v = -100.0F; v <= 100.0F; v += 0.0137F) x.push_back(v);
+  for (fast::Isa isa : isas()) {
+    std::vector<float> y = x;
+    fast::exp_in_place(isa, y.data(), y.size());
+    for (std::size_t i = 0; i < x.size(); ++i) {
+      const double want = std::exp(std::min(std::max(static_cast<double>(x[i]), -87.0), 88.0));
+      ASSERT_NEAR(y[i] / want, 1.0, 3e-7) << "x = " << x[i] << " on " << fast::isa_name(isa);
+    }
+  }
+}
+
+TEST(BoosterEngine, BackendsByNameAndFallbacks) {
+  for (const char* name : {"reference", "fast", "bf16", "int8"})
+    EXPECT_EQ(fb::backend_name(fb::parse_backend(name)), name);
+  EXPECT_THROW(fb::parse_backend("fp16"), fb::Error);
+  const fb::ModelConfig c = fb::registry_model("SIFT+Boost-F");
+  const fb::Booster fast = fb::Booster::from_tensors(c, fb::random_weights(c, 1));
+  EXPECT_NE(fast.engine_description().find("fast fp32"), std::string::npos);
+  const fb::Booster reference = fast.with_engine({fb::Backend::kReference, 1});
+  EXPECT_EQ(reference.engine_description(), "reference");
+  const Inputs in = inputs_for(c, 300, 5);
+  EXPECT_LE((fast.boost(in.geometry, in.descriptors) - reference.boost(in.geometry, in.descriptors))
+                .cwiseAbs()
+                .maxCoeff(),
+            1e-4F);
+  // The multi-head variant has no fast path: fast quietly means the reference, bf16 refuses.
+  fb::ModelConfig heads = c;
+  heads.attention = fb::Attention::kMultiHead;
+  const fb::TensorMap hw = fb::random_weights(heads, 1);
+  EXPECT_EQ(fb::Booster::from_tensors(heads, hw).engine_description(), "reference");
+  EXPECT_THROW(fb::Booster::from_tensors(heads, hw, {fb::Backend::kBFloat16, 1}), fb::Error);
+  EXPECT_THROW(fb::Booster::from_tensors(c, fb::random_weights(c, 1), {fb::Backend::kFast, -1}),
+               fb::Error);
+}
