@@ -1,5 +1,6 @@
 #include "featurebooster/booster.hpp"
 
+#include <algorithm>
 #include <opencv2/core.hpp>
 
 #include "fast/fast_network.hpp"
@@ -95,6 +96,14 @@ Booster::Booster(ModelConfig config, std::shared_ptr<const TensorMap> tensors, E
   if (!fast::FastNetwork::supports(config_)) {
     if (engine_.backend == Backend::kFast) return;  // the reference engine is the fast path
     throw Error(backend_name(engine_.backend) + " needs an attention-free (AFT) model");
+  }
+  const std::string name = backend_name(engine_.backend);
+  const auto& offered = config_.reduced_precision;
+  if (engine_.backend != Backend::kFast && !engine_.force_precision &&
+      std::find(offered.begin(), offered.end(), name) == offered.end()) {
+    throw Error(name + " is not offered for '" + config_.name +
+                "': it was not measured within 0.5 MMA@3 points of float32 for these weights "
+                "(use the fast backend)");
   }
   const fast::Precision precision = engine_.backend == Backend::kBFloat16
                                         ? fast::Precision::kBFloat16

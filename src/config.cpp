@@ -142,6 +142,7 @@ void apply_json(const json& j, ModelConfig& c) {
                                     "descriptor_input");
   }
   if (j.contains("match")) c.match = parse_match(j.at("match"));
+  read_field(j, "reduced_precision", c.reduced_precision);
 }
 
 void require(bool ok, const std::string& name, const std::string& message) {
@@ -167,6 +168,8 @@ void ModelConfig::check() const {
           "keypoint_dim " + std::to_string(keypoint_dim) + " does not match the geometry recipe (" +
               std::to_string(geometry_width) + " columns)");
   require(opencv_size_divisor > 0.0F, n, "opencv_size_divisor must be positive");
+  for (const std::string& p : reduced_precision)
+    require(p == "bf16" || p == "int8", n, "reduced_precision holds bf16 or int8, not '" + p + "'");
 }
 
 nlohmann::json ModelConfig::to_json() const {
@@ -192,6 +195,7 @@ nlohmann::json ModelConfig::to_json() const {
   if (match.max_ratio) m["max_ratio"] = *match.max_ratio;
   if (match.max_distance) m["max_distance"] = *match.max_distance;
   j["match"] = m;
+  j["reduced_precision"] = reduced_precision;
   return j;
 }
 

@@ -151,10 +151,24 @@ MatchList match_float(const RowMatrixXf& first, const RowMatrixXf& second,
   const Eigen::Index m = second.rows();
   std::vector<Top2> row_top(static_cast<std::size_t>(n));
   std::vector<Top2> column_top(options.cross_check ? static_cast<std::size_t>(m) : 0);
-  RowMatrixXf products;
+  // The products through the engine's SIMD kernels (second set packed once as a "layer");
+  // Eigen's own product is compiled for baseline x86-64 only.
+  const bool simd = first.cols() > 0;
+  const fast::Isa isa = fast::detect_isa();
+  const fast::PackedLinear others =
+      simd ? fast::pack_linear(second.data(), nullptr, static_cast<int>(m),
+                               static_cast<int>(second.cols()), fast::Precision::kFloat32)
+           : fast::PackedLinear{};
+  RowMatrixXf products(std::min(kTileRows, n), m);
   for (Eigen::Index start = 0; start < n; start += kTileRows) {
     const Eigen::Index rows = std::min(kTileRows, n - start);
-    products.noalias() = first.middleRows(start, rows) * second.transpose();
+    if (simd) {
+      fast::linear(isa, others, first.row(start).data(), static_cast<int>(rows),
+                   static_cast<int>(first.cols()), products.data(), static_cast<int>(m),
+                   fast::Activation::kNone);
+    } else {
+      products.setZero();
+    }
     for (Eigen::Index r = 0; r < rows; ++r) {
       const Eigen::Index i = start + r;
       const float* dots = products.row(r).data();

@@ -167,7 +167,16 @@ TEST(BoosterEngine, BackendsByNameAndFallbacks) {
   heads.attention = fb::Attention::kMultiHead;
   const fb::TensorMap hw = fb::random_weights(heads, 1);
   EXPECT_EQ(fb::Booster::from_tensors(heads, hw).engine_description(), "reference");
-  EXPECT_THROW(fb::Booster::from_tensors(heads, hw, {fb::Backend::kBFloat16, 1}), fb::Error);
+  EXPECT_THROW(fb::Booster::from_tensors(heads, hw, {fb::Backend::kBFloat16, 1, true}), fb::Error);
+  // Reduced precision only where the configuration offers it (or forced).
+  fb::ModelConfig offered = c;
+  offered.reduced_precision = {"int8"};
+  const fb::TensorMap ow = fb::random_weights(offered, 1);
+  EXPECT_NO_THROW(fb::Booster::from_tensors(offered, ow, {fb::Backend::kInt8, 1}));
+  EXPECT_THROW(fb::Booster::from_tensors(offered, ow, {fb::Backend::kBFloat16, 1}), fb::Error);
+  EXPECT_NO_THROW(fb::Booster::from_tensors(offered, ow, {fb::Backend::kBFloat16, 1, true}));
+  offered.reduced_precision = {"fp16"};
+  EXPECT_THROW(offered.check(), fb::Error);
   EXPECT_THROW(fb::Booster::from_tensors(c, fb::random_weights(c, 1), {fb::Backend::kFast, -1}),
                fb::Error);
 }

@@ -96,7 +96,7 @@ std::function<fb::RowMatrixXf(const fb::RowMatrixXf&, const fb::RowMatrixXf&)> b
   }
   try {
     auto b = std::make_shared<fb::Booster>(
-        booster.with_engine({fb::parse_backend(name), o.num_threads}));
+        booster.with_engine({fb::parse_backend(name), o.num_threads, /*force_precision=*/true}));
     engine = b->engine_description();
     return [b](const fb::RowMatrixXf& g, const fb::RowMatrixXf& d) { return b->boost(g, d); };
   } catch (const fb::Error& e) {

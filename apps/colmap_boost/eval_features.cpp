@@ -102,7 +102,9 @@ EvalMethod::EvalMethod(std::string spec) : spec_(std::move(spec)) {
   }
   // MODEL@BACKEND evaluates one engine, e.g. SIFT+Boost-F@int8 (default: fast).
   const std::size_t at = spec_.rfind('@');
+  // Forced: the evaluations are where a reduced precision's cost is measured before it is offered.
   fb::EngineOptions engine;
+  engine.force_precision = true;
   if (at != std::string::npos) engine.backend = fb::parse_backend(spec_.substr(at + 1));
   booster_ = fb::Booster::load(spec_.substr(0, at), "", engine);
   feature_ = booster_->config().feature;

@@ -108,14 +108,18 @@ std::vector<Pair> prepare(const std::vector<fs::path>& images, int pairs_per_ima
     }
   }
   std::vector<Pair> pairs;
+  // A crop without features (sky, a blank wall) teaches nothing and has no width to multiply.
+  const auto keep = [&pairs](Pair p) {
+    if (p.first.keypoints.rows() > 0 && p.second.keypoints.rows() > 0)
+      pairs.push_back(std::move(p));
+  };
   if (c.feature == "orb") {
     for (const auto& [stem, H] : made) {
-      pairs.push_back(
-          {orb_view(cv::imread((dir / (stem + "_a.png")).string(), cv::IMREAD_GRAYSCALE), c,
-                    o.max_num_features),
-           orb_view(cv::imread((dir / (stem + "_b.png")).string(), cv::IMREAD_GRAYSCALE), c,
-                    o.max_num_features),
-           H});
+      keep({orb_view(cv::imread((dir / (stem + "_a.png")).string(), cv::IMREAD_GRAYSCALE), c,
+                     o.max_num_features),
+            orb_view(cv::imread((dir / (stem + "_b.png")).string(), cv::IMREAD_GRAYSCALE), c,
+                     o.max_num_features),
+            H});
     }
     return pairs;
   }
@@ -134,8 +138,8 @@ std::vector<Pair> prepare(const std::vector<fs::path>& images, int pairs_per_ima
   std::map<std::string, fb::ColmapImage> by_name;
   for (const auto& im : db.images()) by_name[im.name] = im;
   for (const auto& [stem, H] : made) {
-    pairs.push_back({sift_view(db, by_name.at(stem + "_a.png")),
-                     sift_view(db, by_name.at(stem + "_b.png")), H});
+    keep({sift_view(db, by_name.at(stem + "_a.png")), sift_view(db, by_name.at(stem + "_b.png")),
+          H});
   }
   return pairs;
 }

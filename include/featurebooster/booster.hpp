@@ -35,6 +35,8 @@ std::string cpu_isa_name();
 struct EngineOptions {
   Backend backend = Backend::kFast;
   int num_threads = 1;  // threads for one image (0: one per core); several images: see colmap_steps
+  // Run bf16 / int8 even where the configuration does not offer it (benchmarks, measuring).
+  bool force_precision = false;
 };
 
 // A loaded FeatureBooster network. Immutable after load: safe to call from many threads.

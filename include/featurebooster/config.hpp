@@ -37,6 +37,9 @@ struct ModelConfig {
   DescriptorInput descriptor_input = DescriptorInput::kL2Normalized;
   float opencv_size_divisor = 1.0F;  // cv::KeyPoint::size / divisor = network scale input
   MatchDefaults match;
+  // Reduced-precision backends ("bf16", "int8") measured within 0.5 MMA@3 points of float32
+  // for the default weights (model cards); others are refused unless forced.
+  std::vector<std::string> reduced_precision;
 
   // Throws featurebooster::Error naming the first inconsistent field.
   void check() const;
