@@ -252,13 +252,20 @@ void train(const TrainOptions& o) {
                                         : fb::random_weights(c, o.seed));
   torch::optim::AdamW optimiser(model->parameters(), torch::optim::AdamWOptions(o.lr));
   int start = 0;
+  // The checkpoint with the best validation MMA@3 so far, kept as WORK/best.safetensors.
+  struct Best {
+    double mma = -1.0;
+    int step = 0;
+  } best;
   const fs::path checkpoint = fs::path(o.work_path) / "checkpoint.safetensors";
   const fs::path optimiser_state = fs::path(o.work_path) / "optimizer.safetensors";
   const fs::path state = fs::path(o.work_path) / "state.json";
   if (o.resume && fs::exists(state)) {
     model->import_tensors(fb::read_safetensors(checkpoint.string()).tensors);
     fb::load_optimizer_state(optimiser_state.string(), optimiser, model);
-    start = nlohmann::json::parse(std::ifstream(state))["step"].get<int>();
+    const nlohmann::json saved = nlohmann::json::parse(std::ifstream(state));
+    start = saved["step"].get<int>();
+    best = {saved.value("best_validation_mma3", -1.0), saved.value("best_step", 0)};
     std::cerr << "train: resumed at step " << start << '\n';
   }
   const bool binary = c.binary;
@@ -305,11 +312,19 @@ void train(const TrainOptions& o) {
                 << " pairs/s\n";
     }
     if (done % o.validate_every == 0 || done == last) {
-      std::cerr << "train: step " << done << " validation MMA@3 "
-                << validation_mma3(val_pairs, model, true) << '\n';
+      const double mma = validation_mma3(val_pairs, model, true);
+      std::cerr << "train: step " << done << " validation MMA@3 " << mma << '\n';
+      if (mma > best.mma) {
+        best = {mma, done};
+        fb::save_model((fs::path(o.work_path) / "best.safetensors").string(), c,
+                       model->export_tensors());
+      }
       fb::save_model(checkpoint.string(), c, model->export_tensors());
       fb::save_optimizer_state(optimiser_state.string(), optimiser, model);
-      write_json_file(state.string(), {{"step", done}, {"seed", o.seed}});
+      write_json_file(state.string(), {{"step", done},
+                                       {"seed", o.seed},
+                                       {"best_validation_mma3", best.mma},
+                                       {"best_step", best.step}});
     }
   }
   fb::save_model(o.output_path, c, model->export_tensors());
