@@ -37,6 +37,22 @@ int widest(const std::vector<PackedLinear>& layers) {
   return w;
 }
 
+// The sum of f(x[i]) in 16 running sums: one chain of n dependent float additions is not
+// vectorised (its order is fixed without -ffast-math) and cost as much as the row's products.
+template <typename F>
+float sum_of(const float* x, int n, F f) {
+  constexpr int kWays = 16;
+  float part[kWays] = {};
+  int i = 0;
+  for (; i + kWays <= n; i += kWays) {
+    for (int j = 0; j < kWays; ++j) part[j] += f(x[i + j]);
+  }
+  for (; i < n; ++i) part[0] += f(x[i]);
+  float total = 0.0F;
+  for (float p : part) total += p;
+  return total;
+}
+
 // tanh(y) = 1 - 2 / (e^2y + 1) on |y|, with its Taylor series near 0 where that cancels.
 void tanh_in_place(Isa isa, float* y, std::size_t n, float* scratch) {
   for (std::size_t i = 0; i < n; ++i) scratch[i] = 2.0F * std::abs(y[i]);
@@ -125,15 +141,10 @@ void FastNetwork::layer_norm(const Norm& norm, float* x, int rows) const {
   const int d = config_.descriptor_dim;
   for (int r = 0; r < rows; ++r) {
     float* row = x + static_cast<std::ptrdiff_t>(r) * d;
-    float mean = 0.0F;
-    for (int c = 0; c < d; ++c) mean += row[c];
-    mean /= static_cast<float>(d);
-    float var = 0.0F;
-    for (int c = 0; c < d; ++c) {
-      row[c] -= mean;
-      var += row[c] * row[c];
-    }
-    const float inv = 1.0F / std::sqrt(var / static_cast<float>(d) + config_.layer_norm_eps);
+    const float mean = sum_of(row, d, [](float v) { return v; }) / static_cast<float>(d);
+    for (int c = 0; c < d; ++c) row[c] -= mean;
+    const float var = sum_of(row, d, [](float v) { return v * v; }) / static_cast<float>(d);
+    const float inv = 1.0F / std::sqrt(var + config_.layer_norm_eps);
     for (int c = 0; c < d; ++c) row[c] = row[c] * inv * norm.gamma[c] + norm.beta[c];
   }
 }
@@ -211,8 +222,7 @@ void FastNetwork::finish(const float* x, int rows, float* out, Scratch& s) const
   if (!config_.l2_normalization) return;
   for (int r = 0; r < rows; ++r) {
     float* row = out + static_cast<std::ptrdiff_t>(r) * w;
-    float norm = 0.0F;
-    for (int c = 0; c < w; ++c) norm += row[c] * row[c];
+    const float norm = sum_of(row, w, [](float v) { return v * v; });
     // torch.nn.functional.normalize divides by max(norm, 1e-12).
     const float inv = 1.0F / std::max(std::sqrt(norm), 1e-12F);
     for (int c = 0; c < w; ++c) row[c] *= inv;
@@ -228,7 +238,15 @@ void FastNetwork::forward(const float* geometry, const float* descriptors, int n
       {widest(keypoint_encoder_), widest(descriptor_encoder_), 2 * d, config_.output_dim}));
   hidden *= kTileRows;
   const std::size_t dim = static_cast<std::size_t>(kTileRows) * d;
-  std::vector<float> x(static_cast<std::size_t>(n) * d), q(layers_.empty() ? 0 : x.size());
+  // The image's activations, kept per calling thread between calls: fresh megabyte buffers
+  // would be mapped and page-faulted on every boost.
+  thread_local std::vector<float> caller_x, caller_q;
+  // Named references: a thread_local named inside the workers' lambdas would be theirs.
+  std::vector<float>& x = caller_x;
+  std::vector<float>& q = caller_q;
+  const auto size = static_cast<std::size_t>(n) * d;
+  if (x.size() < size) x.resize(size);
+  if (!layers_.empty() && q.size() < size) q.resize(size);
   const auto per_tile = static_cast<std::size_t>(tiles) * d;
   std::vector<float> pool_max(per_tile), pool_sum(per_tile), pool_acc(per_tile), pooled(d);
   const auto run = [&](const std::function<void(int, int, Scratch&)>& body) {
