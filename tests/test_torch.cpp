@@ -153,16 +153,35 @@ TEST(TorchTraining, TinyRunOverfitsAFixedPair) {
   EXPECT_LT(last, 0.5 * first);
 }
 
-TEST(WarmStart, FloatSiftStartsAsTheCentredDescriptor) {
+// The output is d minus its centred component along the carrier w, renormalised.
+TEST(WarmStart, FloatSiftStartsAsTheRawDescriptorUpToTheCarrier) {
   const fb::ModelConfig c = fb::registry_model("SIFT+Boost-F");
   const fb::RowMatrixXf g = fbtest::gaussian_matrix(50, 4, 1, 0.5F);
   fb::RowMatrixXf d = fbtest::gaussian_matrix(50, 128, 2, 0.2F).cwiseAbs();
   d.rowwise().normalize();
+  const fb::RowMatrixXf sample = fbtest::gaussian_matrix(500, 128, 4, 0.2F).cwiseAbs();
+  const Eigen::VectorXf w = fb::least_varying_direction(sample, 128);
+  EXPECT_NEAR(w.norm(), 1.0F, 1e-5F);
+  EXPECT_NEAR(w.sum(), 0.0F, 1e-4F);
   const fb::RowMatrixXf out =
-      fb::Booster::from_tensors(c, fb::raw_descriptor_start(c, 3)).boost(g, d);
-  fb::RowMatrixXf centred = d.colwise() - d.rowwise().mean();
-  centred.rowwise().normalize();
-  EXPECT_LE((out - centred).cwiseAbs().maxCoeff(), 1e-5F);
+      fb::Booster::from_tensors(c, fb::raw_descriptor_start(c, 3, sample)).boost(g, d);
+  const fb::RowMatrixXf centred = d.colwise() - d.rowwise().mean();
+  const Eigen::VectorXf along = centred * w;
+  const Eigen::VectorXf back = Eigen::VectorXf::Constant(128, 1.0F / std::sqrt(128.0F)) - w;
+  fb::RowMatrixXf expected = d + along * back.transpose();
+  expected.rowwise().normalize();
+  EXPECT_LE((out - expected).cwiseAbs().maxCoeff(), 1e-5F);
+  // Without the carrier the start would be the centred descriptor, much further from d.
+  EXPECT_LE((out - d).cwiseAbs().maxCoeff(),
+            0.5F * (centred.rowwise().normalized() - d).cwiseAbs().maxCoeff());
+}
+
+TEST(WarmStart, LeastVaryingDirectionFindsTheQuietAxis) {
+  // Rows vary along every axis but the difference of axes 0 and 1.
+  fb::RowMatrixXf sample = fbtest::gaussian_matrix(400, 8, 5, 1.0F);
+  sample.col(1) = sample.col(0);
+  const Eigen::VectorXf w = fb::least_varying_direction(sample, 8);
+  EXPECT_NEAR(std::abs(w[0] - w[1]) / std::sqrt(2.0F), 1.0F, 1e-3F);
 }
 
 TEST(WarmStart, OrbStartsWithItsOwnBits) {

@@ -144,6 +144,20 @@ std::vector<Pair> prepare(const std::vector<fs::path>& images, int pairs_per_ima
   return pairs;
 }
 
+// Descriptors of the first views, up to 20000 rows: what --init raw studies to place its carrier.
+fb::RowMatrixXf descriptor_sample(const std::vector<Pair>& pairs) {
+  std::vector<torch::Tensor> parts;
+  std::int64_t rows = 0;
+  for (const Pair& p : pairs) {
+    if (rows >= 20000) break;
+    parts.push_back(p.first.descriptors);
+    rows += p.first.descriptors.size(0);
+  }
+  if (parts.empty()) return {};
+  const torch::Tensor all = torch::cat(parts).contiguous();
+  return Eigen::Map<const fb::RowMatrixXf>(all.data_ptr<float>(), all.size(0), all.size(1));
+}
+
 torch::Tensor distances(const torch::Tensor& a, const torch::Tensor& b, bool binary) {
   return binary ? fb::binary_distances(a, b) : fb::float_distances(a, b);
 }
@@ -248,8 +262,9 @@ void train(const TrainOptions& o) {
 
   fb::TorchBooster model(c);
   if (o.init != "raw" && o.init != "random") throw fb::Error("--init is raw or random");
-  model->import_tensors(o.init == "raw" ? fb::raw_descriptor_start(c, o.seed)
-                                        : fb::random_weights(c, o.seed));
+  model->import_tensors(o.init == "raw"
+                            ? fb::raw_descriptor_start(c, o.seed, descriptor_sample(train_pairs))
+                            : fb::random_weights(c, o.seed));
   torch::optim::AdamW optimiser(model->parameters(), torch::optim::AdamWOptions(o.lr));
   int start = 0;
   // The checkpoint with the best validation MMA@3 so far, kept as WORK/best.safetensors.

@@ -1,5 +1,6 @@
 #include "warm_start.hpp"
 
+#include <Eigen/Eigenvalues>
 #include <cmath>
 #include <random>
 #include <string>
@@ -18,17 +19,76 @@ void zero_linear(TensorMap& t, const std::string& prefix) {
 }
 
 // Sequential MLPs hold Linear layers at 0, 2, 4, ...: the last one has index 2 * hidden.
-std::string last_linear(const std::string& mlp, std::size_t hidden_layers) {
-  return mlp + "." + std::to_string(2 * hidden_layers);
+std::string linear_name(const std::string& mlp, std::size_t index) {
+  return mlp + "." + std::to_string(2 * index);
+}
+
+using RowMap = Eigen::Map<RowMatrixXf>;
+
+RowMap weight_of(TensorMap& t, const std::string& linear) {
+  Tensor& w = t.at(linear + ".weight");
+  return {w.data.data(), w.shape[0], w.shape[1]};
+}
+
+// The descriptor encoder computes sum(d) * carrier: hidden units 0 and 1 hold relu(sum) and
+// relu(-sum) through every ReLU layer, the last layer takes their difference.
+void encode_sum_along(TensorMap& t, std::size_t hidden_layers, const Eigen::VectorXf& carrier) {
+  const std::string mlp = "denc.encoder";
+  for (std::size_t l = 0; l <= hidden_layers; ++l) zero_linear(t, linear_name(mlp, l));
+  RowMap first = weight_of(t, linear_name(mlp, 0));
+  first.row(0).setOnes();
+  first.row(1).setConstant(-1.0F);
+  for (std::size_t l = 1; l < hidden_layers; ++l) {
+    RowMap w = weight_of(t, linear_name(mlp, l));
+    w.topLeftCorner(2, 2) << 1.0F, -1.0F, -1.0F, 1.0F;
+  }
+  RowMap last = weight_of(t, linear_name(mlp, hidden_layers));
+  last.col(0) = carrier;
+  last.col(1) = -carrier;
 }
 
 }  // namespace
 
-TensorMap raw_descriptor_start(const ModelConfig& config, unsigned seed) {
+Eigen::VectorXf least_varying_direction(const RowMatrixXf& sample, int dim) {
+  const Eigen::VectorXf ones = Eigen::VectorXf::Ones(dim) / std::sqrt(static_cast<float>(dim));
+  Eigen::VectorXf w(dim);
+  if (sample.rows() < 2) {
+    for (int i = 0; i < dim; ++i) w[i] = i % 2 == 0 ? 1.0F : -1.0F;
+  } else {
+    const Eigen::MatrixXd centred =
+        (sample.colwise() - sample.rowwise().mean()).cast<double>().eval();
+    Eigen::MatrixXd covariance = centred.transpose() * centred;
+    // The all-ones direction has zero variance after centring: lift it out of the way.
+    const Eigen::VectorXd u = ones.cast<double>();
+    covariance += (covariance.trace() + 1.0) * u * u.transpose();
+    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eigen(covariance);
+    w = eigen.eigenvectors().col(0).cast<float>();
+  }
+  w -= w.dot(ones) * ones;
+  return w.normalized();
+}
+
+TensorMap raw_descriptor_start(const ModelConfig& config, unsigned seed,
+                               const RowMatrixXf& sample) {
   TensorMap t = random_weights(config, seed);
-  zero_linear(t, last_linear("kenc.encoder", config.keypoint_encoder.size()));
-  if (!config.descriptor_encoder.empty())
-    zero_linear(t, last_linear("denc.encoder", config.descriptor_encoder.size()));
+  const int dim = config.descriptor_dim;
+  zero_linear(t, linear_name("kenc.encoder", config.keypoint_encoder.size()));
+  const bool carrier = config.descriptor_input != DescriptorInput::kBitsPlusMinusOne &&
+                       !config.descriptor_encoder.empty() &&
+                       config.descriptor_encoder.front() >= 2 &&
+                       config.descriptor_encoder.back() >= 2 && config.attentional_layers > 0;
+  // Maps the standardised x back to d (up to scale): the carrier's component returns to ones.
+  Eigen::MatrixXf restore = Eigen::MatrixXf::Identity(dim, dim);
+  if (carrier) {
+    const Eigen::VectorXf w = least_varying_direction(sample, dim);
+    const float root = std::sqrt(static_cast<float>(dim));
+    const Eigen::VectorXf sum_to_carrier =
+        w / root - Eigen::VectorXf::Constant(dim, 1.0F / static_cast<float>(dim));
+    encode_sum_along(t, config.descriptor_encoder.size(), sum_to_carrier);
+    restore += (Eigen::VectorXf::Constant(dim, 1.0F / root) - w) * w.transpose();
+  } else if (!config.descriptor_encoder.empty()) {
+    zero_linear(t, linear_name("denc.encoder", config.descriptor_encoder.size()));
+  }
   for (auto& [name, tensor] : t) {
     if (name.find("layer_norm.") == std::string::npos) continue;
     std::fill(tensor.data.begin(), tensor.data.end(),
@@ -37,25 +97,20 @@ TensorMap raw_descriptor_start(const ModelConfig& config, unsigned seed) {
   for (int l = 0; l < config.attentional_layers; ++l) {
     const std::string layer = "attn_proj.layers." + std::to_string(l);
     zero_linear(t, layer + ".attn.proj");
-    zero_linear(t, last_linear(layer + ".ffn.mlp", 1));
+    zero_linear(t, linear_name(layer + ".ffn.mlp", 1));
   }
-  Tensor& proj = t.at("final_proj.weight");
-  const auto rows = static_cast<std::size_t>(proj.shape[0]);
-  const auto cols = static_cast<std::size_t>(proj.shape[1]);
-  std::mt19937 rng(seed + 1U);
-  std::normal_distribution<float> gauss(0.0F, 1.0F);
-  for (std::size_t r = 0; r < rows; ++r) {
-    float* row = proj.data.data() + r * cols;
-    if (rows == cols) {
-      for (std::size_t c = 0; c < cols; ++c) row[c] = r == c ? 1.0F : 0.0F;
-      continue;
+  RowMap proj = weight_of(t, "final_proj");
+  if (proj.rows() == proj.cols()) {
+    proj = restore;
+  } else {
+    std::mt19937 rng(seed + 1U);
+    std::normal_distribution<float> gauss(0.0F, 1.0F);
+    RowMatrixXf random(proj.rows(), proj.cols());
+    for (Eigen::Index r = 0; r < random.rows(); ++r) {
+      for (Eigen::Index c = 0; c < random.cols(); ++c) random(r, c) = gauss(rng);
+      random.row(r).normalize();
     }
-    float norm = 0.0F;
-    for (std::size_t c = 0; c < cols; ++c) {
-      row[c] = gauss(rng);
-      norm += row[c] * row[c];
-    }
-    for (std::size_t c = 0; c < cols; ++c) row[c] /= std::sqrt(norm);
+    proj = random * restore;
   }
   fill(t, "final_proj.bias", 0.0F);
   return t;

@@ -1,18 +1,34 @@
 #pragma once
 
 #include "featurebooster/config.hpp"
+#include "featurebooster/types.hpp"
 #include "featurebooster/weights.hpp"
 
 namespace featurebooster {
 
-// Initial weights that make the network start as (almost) the raw descriptor: the residual
-// branches (geometry encoder, descriptor encoder, attention and feed-forward outputs) start at
-// zero and the layer norms as plain standardisation, so the network computes
-// final_proj(standardise(descriptor)). final_proj is the identity when the output keeps the
-// descriptor's width (float SIFT: the centred SIFT; ORB: its own bits after tanh), otherwise
-// random unit-length rows (SIFT to 256 bits: sign random projections, an LSH of the cosine).
-// Training then starts where the boost term is already satisfied instead of far below it,
-// which is what makes CPU-sized runs useful. Earlier layers keep random_weights(seed).
-TensorMap raw_descriptor_start(const ModelConfig& config, unsigned seed);
+// Initial weights that make the network start as (almost) the raw descriptor, so that training
+// starts where the boost term is already satisfied instead of far below it, which is what makes
+// CPU-sized runs useful. The residual branches (geometry encoder, attention and feed-forward
+// outputs) start at zero and the layer norms as plain standardisation.
+//
+// Standardisation removes each descriptor's mean, and with it the one number that separates the
+// raw cosine from the centred one (Pearson's r, 2.6 MMA@3 points worse for SIFT). For float
+// inputs the descriptor encoder therefore moves the mean onto a carrier direction w (unit,
+// orthogonal to the all-ones vector): x = d - mean(d) 1 + (sum(d) / sqrt(D)) w, which keeps
+// |x| = |d| and survives the layer norms; final_proj moves it back to the all-ones direction.
+// The output is d minus its centred component along w, so w is the direction in which the
+// centred `sample` descriptors vary least (an alternating-sign vector when no sample is given).
+// Bit inputs (ORB, entries +-1) keep their signs through centring, so they skip the carrier.
+//
+// final_proj is that identity-like map when the output keeps the descriptor's width (float
+// SIFT: the raw SIFT; ORB: its own bits after tanh), otherwise random unit-length rows applied
+// after it (SIFT to 256 bits: sign random projections, an LSH of the cosine). Earlier layers
+// keep random_weights(seed).
+TensorMap raw_descriptor_start(const ModelConfig& config, unsigned seed,
+                               const RowMatrixXf& sample = RowMatrixXf());
+
+// The unit direction, orthogonal to the all-ones vector, in which the centred rows of `sample`
+// vary least; an alternating +-1/sqrt(dim) vector for an empty sample.
+Eigen::VectorXf least_varying_direction(const RowMatrixXf& sample, int dim);
 
 }  // namespace featurebooster
