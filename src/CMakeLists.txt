@@ -25,6 +25,7 @@ add_library(featurebooster
   matcher.cpp
   model_loading.cpp
   network.cpp
+  parallel.cpp
   pickle_state_dict.cpp
   plots.cpp
   safetensors.cpp

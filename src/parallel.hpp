@@ -1,11 +1,8 @@
 #pragma once
 
-#include <atomic>
-#include <exception>
+#include <cstddef>
 #include <functional>
-#include <mutex>
 #include <thread>
-#include <vector>
 
 namespace featurebooster::detail {
 
@@ -15,28 +12,11 @@ inline int resolve_threads(int requested) {
   return hw > 0 ? static_cast<int>(hw) : 1;
 }
 
-// Runs f(0) ... f(n - 1) on up to `threads` threads; the first exception is rethrown.
-inline void parallel_for(std::size_t n, int threads, const std::function<void(std::size_t)>& f) {
-  std::atomic<std::size_t> next{0};
-  std::exception_ptr error;
-  std::mutex error_mutex;
-  auto worker = [&] {
-    for (std::size_t i = next++; i < n; i = next++) {
-      try {
-        f(i);
-      } catch (...) {
-        const std::lock_guard<std::mutex> lock(error_mutex);
-        if (!error) error = std::current_exception();
-        next = n;
-      }
-    }
-  };
-  const auto count = std::min<std::size_t>(static_cast<std::size_t>(resolve_threads(threads)), n);
-  std::vector<std::thread> pool;
-  for (std::size_t t = 1; t < count; ++t) pool.emplace_back(worker);
-  worker();
-  for (auto& t : pool) t.join();
-  if (error) std::rethrow_exception(error);
-}
+// Runs f(0) ... f(n - 1) on up to `threads` threads: the caller and helpers from one
+// process-wide pool that lives as long as the process (a boost runs several short phases, and
+// starting threads for each cost more than the phase's work on small images). The first
+// exception is rethrown after every started call has returned. Nested calls are safe: a
+// caller never waits for a helper that has not started, it does the work itself.
+void parallel_for(std::size_t n, int threads, const std::function<void(std::size_t)>& f);
 
 }  // namespace featurebooster::detail

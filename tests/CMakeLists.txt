@@ -24,6 +24,7 @@ set(FEATUREBOOSTER_TESTS
   test_golden
   test_matcher
   test_network
+  test_parallel
   test_plots
   test_weights)
 foreach(name IN LISTS FEATUREBOOSTER_TESTS)
