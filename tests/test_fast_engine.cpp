@@ -148,6 +148,48 @@ TEST(FastEngine, ExpIsAccurateOnEveryIsa) {
   }
 }
 
+// Widths that are not a multiple of the vector length exercise the masked tails.
+TEST(FastEngine, RowStepsMatchTheirFormulasOnEveryIsa) {
+  constexpr int kRowCount = 5;
+  for (int d : {1, 13, 37, 128}) {
+    const fb::RowMatrixXf x = fbtest::gaussian_matrix(kRowCount, d, 3, 2.0F);
+    const fb::RowMatrixXf v = fbtest::gaussian_matrix(kRowCount, d, 4, 1.0F);
+    const Eigen::RowVectorXf gamma = fbtest::gaussian_matrix(1, d, 5, 1.0F).row(0);
+    const Eigen::RowVectorXf beta = fbtest::gaussian_matrix(1, d, 6, 1.0F).row(0);
+    fb::RowMatrixXf norm_want(kRowCount, d), gate_want(kRowCount, d);
+    for (int r = 0; r < kRowCount; ++r) {
+      const double mean = x.row(r).cast<double>().mean();
+      const double var = (x.row(r).cast<double>().array() - mean).square().mean();
+      for (int c = 0; c < d; ++c) {
+        norm_want(r, c) =
+            static_cast<float>((x(r, c) - mean) / std::sqrt(var + 1e-5) * gamma[c] + beta[c]);
+        gate_want(r, c) =
+            static_cast<float>(beta[c] / (1.0 + std::exp(-static_cast<double>(x(r, c)))));
+      }
+    }
+    const Eigen::RowVectorXf top = x.colwise().maxCoeff();
+    const fb::RowMatrixXf e = (x.rowwise() - top).array().exp().matrix();
+    const Eigen::RowVectorXf sum_want = e.colwise().sum();
+    const Eigen::RowVectorXf acc_want = e.cwiseProduct(v).colwise().sum();
+    for (fast::Isa isa : isas()) {
+      const std::string at = fast::isa_name(isa) + " d = " + std::to_string(d);
+      fb::RowMatrixXf y = x;
+      fast::RowSteps::layer_norm(isa, y.data(), kRowCount, d, gamma.data(), beta.data(), 1e-5F);
+      EXPECT_LE((y - norm_want).cwiseAbs().maxCoeff(), 1e-5F) << at;
+      fast::RowSteps::gate(isa, x.data(), beta.data(), kRowCount, d, y.data());
+      EXPECT_LE((y - gate_want).cwiseAbs().maxCoeff(), 1e-5F) << at;
+      y = x;
+      Eigen::RowVectorXf largest(d), sum(d), acc(d);
+      fast::RowSteps::pool(isa, y.data(), v.data(), kRowCount, d, largest.data(), sum.data(),
+                           acc.data());
+      EXPECT_EQ(largest, top) << at;
+      EXPECT_LE((y - e).cwiseAbs().maxCoeff(), 1e-6F) << at;
+      EXPECT_LE((sum - sum_want).cwiseAbs().maxCoeff(), 1e-5F) << at;
+      EXPECT_LE((acc - acc_want).cwiseAbs().maxCoeff(), 1e-5F) << at;
+    }
+  }
+}
+
 TEST(BoosterEngine, BackendsByNameAndFallbacks) {
   for (const char* name : {"reference", "fast", "bf16", "int8"})
     EXPECT_EQ(fb::backend_name(fb::parse_backend(name)), name);

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <limits>
 
 #include "fast/exp_polynomial.hpp"
 
@@ -24,6 +25,22 @@ float exp_scalar(float v) {
   return p * scale;
 }
 
+// The sum of f(x[i]) in 16 running sums: one chain of n dependent float additions is not
+// vectorised (its order is fixed without -ffast-math).
+template <typename F>
+float sum_of(const float* x, int n, F f) {
+  constexpr int kWays = 16;
+  float part[kWays] = {};
+  int i = 0;
+  for (; i + kWays <= n; i += kWays) {
+    for (int j = 0; j < kWays; ++j) part[j] += f(x[i + j]);
+  }
+  for (; i < n; ++i) part[0] += f(x[i]);
+  float total = 0.0F;
+  for (float p : part) total += p;
+  return total;
+}
+
 }  // namespace
 
 void exp_in_place(Isa isa, float* x, std::size_t n) {
@@ -38,6 +55,83 @@ void exp_in_place(Isa isa, float* x, std::size_t n) {
       break;
   }
   for (std::size_t i = 0; i < n; ++i) x[i] = exp_scalar(x[i]);
+}
+
+void RowSteps::layer_norm(Isa isa, float* x, int rows, int d, const float* gamma, const float* beta,
+                          float eps) {
+  switch (isa) {
+    case Isa::kAvx512:
+      detail::layer_norm_avx512(x, rows, d, gamma, beta, eps);
+      return;
+    case Isa::kAvx2:
+      detail::layer_norm_avx2(x, rows, d, gamma, beta, eps);
+      return;
+    case Isa::kGeneric:
+      break;
+  }
+  for (int r = 0; r < rows; ++r) {
+    float* row = x + static_cast<std::ptrdiff_t>(r) * d;
+    const float mean = sum_of(row, d, [](float v) { return v; }) / static_cast<float>(d);
+    for (int c = 0; c < d; ++c) row[c] -= mean;
+    const float var = sum_of(row, d, [](float v) { return v * v; }) / static_cast<float>(d);
+    const float inv = 1.0F / std::sqrt(var + eps);
+    for (int c = 0; c < d; ++c) row[c] = row[c] * inv * gamma[c] + beta[c];
+  }
+}
+
+void RowSteps::pool(Isa isa, float* k, const float* v, int rows, int d, float* largest, float* sum,
+                    float* acc) {
+  switch (isa) {
+    case Isa::kAvx512:
+      detail::pool_avx512(k, v, rows, d, largest, sum, acc);
+      return;
+    case Isa::kAvx2:
+      detail::pool_avx2(k, v, rows, d, largest, sum, acc);
+      return;
+    case Isa::kGeneric:
+      break;
+  }
+  std::fill(largest, largest + d, -std::numeric_limits<float>::infinity());
+  for (int r = 0; r < rows; ++r)
+    for (int c = 0; c < d; ++c) largest[c] = std::max(largest[c], k[r * d + c]);
+  for (int r = 0; r < rows; ++r)
+    for (int c = 0; c < d; ++c) k[r * d + c] -= largest[c];
+  exp_in_place(isa, k, static_cast<std::size_t>(rows) * d);
+  std::fill(sum, sum + d, 0.0F);
+  std::fill(acc, acc + d, 0.0F);
+  for (int r = 0; r < rows; ++r) {
+    for (int c = 0; c < d; ++c) {
+      sum[c] += k[r * d + c];
+      acc[c] += k[r * d + c] * v[r * d + c];
+    }
+  }
+}
+
+void RowSteps::l2_normalize(float* x, int rows, int d) {
+  for (int r = 0; r < rows; ++r) {
+    float* row = x + static_cast<std::ptrdiff_t>(r) * d;
+    const float norm = sum_of(row, d, [](float v) { return v * v; });
+    const float inv = 1.0F / std::max(std::sqrt(norm), 1e-12F);
+    for (int c = 0; c < d; ++c) row[c] *= inv;
+  }
+}
+
+void RowSteps::gate(Isa isa, const float* q, const float* pooled, int rows, int d, float* out) {
+  switch (isa) {
+    case Isa::kAvx512:
+      detail::gate_avx512(q, pooled, rows, d, out);
+      return;
+    case Isa::kAvx2:
+      detail::gate_avx2(q, pooled, rows, d, out);
+      return;
+    case Isa::kGeneric:
+      break;
+  }
+  const auto n = static_cast<std::size_t>(rows) * d;
+  for (std::size_t i = 0; i < n; ++i) out[i] = -q[i];
+  exp_in_place(isa, out, n);
+  for (int r = 0; r < rows; ++r)
+    for (int c = 0; c < d; ++c) out[r * d + c] = pooled[c] / (1.0F + out[r * d + c]);
 }
 
 }  // namespace featurebooster::fast

@@ -1,6 +1,10 @@
 // Compiled with -mavx2 -mfma; called only when the CPU has them.
 #include <immintrin.h>
 
+#include <cmath>
+#include <cstddef>
+#include <limits>
+
 #include "fast/elementwise.hpp"
 #include "fast/exp_polynomial.hpp"
 
@@ -26,6 +30,18 @@ __m256 exp8(__m256 v) {
   return _mm256_mul_ps(p, _mm256_castsi256_ps(e));
 }
 
+// Lanes [0, n) on: maskload reads zeros and maskstore skips the others.
+__m256i lanes(int n) {
+  return _mm256_cmpgt_epi32(_mm256_set1_epi32(n), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+}
+
+float sum8(__m256 v) {
+  __m128 s = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
+  s = _mm_add_ps(s, _mm_movehl_ps(s, s));
+  s = _mm_add_ss(s, _mm_movehdup_ps(s));
+  return _mm_cvtss_f32(s);
+}
+
 }  // namespace
 
 void exp_in_place_avx2(float* x, std::size_t n) {
@@ -36,6 +52,65 @@ void exp_in_place_avx2(float* x, std::size_t n) {
   for (std::size_t k = i; k < n; ++k) tail[k - i] = x[k];
   _mm256_store_ps(tail, exp8(_mm256_load_ps(tail)));
   for (std::size_t k = i; k < n; ++k) x[k] = tail[k - i];
+}
+
+void layer_norm_avx2(float* x, int rows, int d, const float* gamma, const float* beta, float eps) {
+  const auto width = static_cast<float>(d);
+  for (int r = 0; r < rows; ++r) {
+    float* row = x + static_cast<std::ptrdiff_t>(r) * d;
+    __m256 total = _mm256_setzero_ps();
+    for (int c = 0; c < d; c += 8)
+      total = _mm256_add_ps(total, _mm256_maskload_ps(row + c, lanes(d - c)));
+    const __m256 mean = _mm256_set1_ps(sum8(total) / width);
+    __m256 squares = _mm256_setzero_ps();
+    for (int c = 0; c < d; c += 8) {
+      const __m256i m = lanes(d - c);
+      const __m256 v = _mm256_and_ps(_mm256_sub_ps(_mm256_maskload_ps(row + c, m), mean),
+                                     _mm256_castsi256_ps(m));
+      squares = _mm256_fmadd_ps(v, v, squares);
+    }
+    const __m256 inv = _mm256_set1_ps(1.0F / std::sqrt(sum8(squares) / width + eps));
+    for (int c = 0; c < d; c += 8) {
+      const __m256i m = lanes(d - c);
+      const __m256 v = _mm256_mul_ps(_mm256_sub_ps(_mm256_maskload_ps(row + c, m), mean), inv);
+      _mm256_maskstore_ps(
+          row + c, m,
+          _mm256_fmadd_ps(v, _mm256_maskload_ps(gamma + c, m), _mm256_maskload_ps(beta + c, m)));
+    }
+  }
+}
+
+void pool_avx2(float* k, const float* v, int rows, int d, float* largest, float* sum, float* acc) {
+  for (int c = 0; c < d; c += 8) {
+    const __m256i m = lanes(d - c);
+    __m256 top = _mm256_set1_ps(-std::numeric_limits<float>::infinity());
+    for (int r = 0; r < rows; ++r) top = _mm256_max_ps(top, _mm256_maskload_ps(k + r * d + c, m));
+    __m256 s = _mm256_setzero_ps();
+    __m256 a = _mm256_setzero_ps();
+    for (int r = 0; r < rows; ++r) {
+      float* kr = k + r * d + c;
+      const __m256 e = exp8(_mm256_sub_ps(_mm256_maskload_ps(kr, m), top));
+      _mm256_maskstore_ps(kr, m, e);
+      s = _mm256_add_ps(s, e);
+      a = _mm256_fmadd_ps(e, _mm256_maskload_ps(v + r * d + c, m), a);
+    }
+    _mm256_maskstore_ps(largest + c, m, top);
+    _mm256_maskstore_ps(sum + c, m, s);
+    _mm256_maskstore_ps(acc + c, m, a);
+  }
+}
+
+void gate_avx2(const float* q, const float* pooled, int rows, int d, float* out) {
+  const __m256 one = _mm256_set1_ps(1.0F);
+  for (int r = 0; r < rows; ++r) {
+    for (int c = 0; c < d; c += 8) {
+      const __m256i m = lanes(d - c);
+      const std::ptrdiff_t i = static_cast<std::ptrdiff_t>(r) * d + c;
+      const __m256 e = exp8(_mm256_sub_ps(_mm256_setzero_ps(), _mm256_maskload_ps(q + i, m)));
+      _mm256_maskstore_ps(out + i, m,
+                          _mm256_div_ps(_mm256_maskload_ps(pooled + c, m), _mm256_add_ps(one, e)));
+    }
+  }
 }
 
 }  // namespace featurebooster::fast::detail

@@ -1,6 +1,10 @@
 // Compiled with -mavx512f; called only when the CPU has it.
 #include <immintrin.h>
 
+#include <cmath>
+#include <cstddef>
+#include <limits>
+
 #include "fast/elementwise.hpp"
 #include "fast/exp_polynomial.hpp"
 
@@ -31,6 +35,17 @@ __m512 exp16(__m512 v) {
   return _mm512_mul_ps(p, _mm512_castsi512_ps(e));
 }
 
+// GCC 12's sum16 trips the same warning: sum the lanes through memory.
+float sum16(__m512 v) {
+  alignas(64) float part[16];
+  _mm512_store_ps(part, v);
+  float total = 0.0F;
+  for (float p : part) total += p;
+  return total;
+}
+
+__mmask16 lanes(int n) { return n >= 16 ? 0xFFFF : static_cast<__mmask16>((1U << n) - 1U); }
+
 }  // namespace
 
 void exp_in_place_avx512(float* x, std::size_t n) {
@@ -39,6 +54,68 @@ void exp_in_place_avx512(float* x, std::size_t n) {
   if (i == n) return;
   const auto mask = static_cast<__mmask16>((1U << (n - i)) - 1U);
   _mm512_mask_storeu_ps(x + i, mask, exp16(_mm512_maskz_loadu_ps(mask, x + i)));
+}
+
+void layer_norm_avx512(float* x, int rows, int d, const float* gamma, const float* beta,
+                       float eps) {
+  const auto width = static_cast<float>(d);
+  for (int r = 0; r < rows; ++r) {
+    float* row = x + static_cast<std::ptrdiff_t>(r) * d;
+    __m512 total = _mm512_setzero_ps();
+    for (int c = 0; c < d; c += 16)
+      total = _mm512_add_ps(total, _mm512_maskz_loadu_ps(lanes(d - c), row + c));
+    const __m512 mean = _mm512_set1_ps(sum16(total) / width);
+    __m512 squares = _mm512_setzero_ps();
+    for (int c = 0; c < d; c += 16) {
+      const __mmask16 m = lanes(d - c);
+      const __m512 v = _mm512_maskz_sub_ps(m, _mm512_maskz_loadu_ps(m, row + c), mean);
+      squares = _mm512_fmadd_ps(v, v, squares);
+    }
+    const __m512 inv = _mm512_set1_ps(1.0F / std::sqrt(sum16(squares) / width + eps));
+    for (int c = 0; c < d; c += 16) {
+      const __mmask16 m = lanes(d - c);
+      const __m512 v = _mm512_mul_ps(_mm512_sub_ps(_mm512_maskz_loadu_ps(m, row + c), mean), inv);
+      _mm512_mask_storeu_ps(row + c, m,
+                            _mm512_fmadd_ps(v, _mm512_maskz_loadu_ps(m, gamma + c),
+                                            _mm512_maskz_loadu_ps(m, beta + c)));
+    }
+  }
+}
+
+void pool_avx512(float* k, const float* v, int rows, int d, float* largest, float* sum,
+                 float* acc) {
+  for (int c = 0; c < d; c += 16) {
+    const __mmask16 m = lanes(d - c);
+    __m512 top = _mm512_set1_ps(-std::numeric_limits<float>::infinity());
+    for (int r = 0; r < rows; ++r) {
+      top = _mm512_maskz_max_ps(kAll, top, _mm512_maskz_loadu_ps(m, k + r * d + c));
+    }
+    __m512 s = _mm512_setzero_ps();
+    __m512 a = _mm512_setzero_ps();
+    for (int r = 0; r < rows; ++r) {
+      float* kr = k + r * d + c;
+      const __m512 e = exp16(_mm512_sub_ps(_mm512_maskz_loadu_ps(m, kr), top));
+      _mm512_mask_storeu_ps(kr, m, e);
+      s = _mm512_add_ps(s, e);
+      a = _mm512_fmadd_ps(e, _mm512_maskz_loadu_ps(m, v + r * d + c), a);
+    }
+    _mm512_mask_storeu_ps(largest + c, m, top);
+    _mm512_mask_storeu_ps(sum + c, m, s);
+    _mm512_mask_storeu_ps(acc + c, m, a);
+  }
+}
+
+void gate_avx512(const float* q, const float* pooled, int rows, int d, float* out) {
+  const __m512 one = _mm512_set1_ps(1.0F);
+  for (int r = 0; r < rows; ++r) {
+    for (int c = 0; c < d; c += 16) {
+      const __mmask16 m = lanes(d - c);
+      const std::ptrdiff_t i = static_cast<std::ptrdiff_t>(r) * d + c;
+      const __m512 e = exp16(_mm512_sub_ps(_mm512_setzero_ps(), _mm512_maskz_loadu_ps(m, q + i)));
+      _mm512_mask_storeu_ps(
+          out + i, m, _mm512_div_ps(_mm512_maskz_loadu_ps(m, pooled + c), _mm512_add_ps(one, e)));
+    }
+  }
 }
 
 }  // namespace featurebooster::fast::detail

@@ -37,22 +37,6 @@ int widest(const std::vector<PackedLinear>& layers) {
   return w;
 }
 
-// The sum of f(x[i]) in 16 running sums: one chain of n dependent float additions is not
-// vectorised (its order is fixed without -ffast-math) and cost as much as the row's products.
-template <typename F>
-float sum_of(const float* x, int n, F f) {
-  constexpr int kWays = 16;
-  float part[kWays] = {};
-  int i = 0;
-  for (; i + kWays <= n; i += kWays) {
-    for (int j = 0; j < kWays; ++j) part[j] += f(x[i + j]);
-  }
-  for (; i < n; ++i) part[0] += f(x[i]);
-  float total = 0.0F;
-  for (float p : part) total += p;
-  return total;
-}
-
 // tanh(y) = 1 - 2 / (e^2y + 1) on |y|, with its Taylor series near 0 where that cancels.
 void tanh_in_place(Isa isa, float* y, std::size_t n, float* scratch) {
   for (std::size_t i = 0; i < n; ++i) scratch[i] = 2.0F * std::abs(y[i]);
@@ -138,15 +122,8 @@ void FastNetwork::mlp(const std::vector<PackedLinear>& layers, const float* in, 
 }
 
 void FastNetwork::layer_norm(const Norm& norm, float* x, int rows) const {
-  const int d = config_.descriptor_dim;
-  for (int r = 0; r < rows; ++r) {
-    float* row = x + static_cast<std::ptrdiff_t>(r) * d;
-    const float mean = sum_of(row, d, [](float v) { return v; }) / static_cast<float>(d);
-    for (int c = 0; c < d; ++c) row[c] -= mean;
-    const float var = sum_of(row, d, [](float v) { return v * v; }) / static_cast<float>(d);
-    const float inv = 1.0F / std::sqrt(var + config_.layer_norm_eps);
-    for (int c = 0; c < d; ++c) row[c] = row[c] * inv * norm.gamma[c] + norm.beta[c];
-  }
+  RowSteps::layer_norm(isa_, x, rows, config_.descriptor_dim, norm.gamma.data(), norm.beta.data(),
+                       config_.layer_norm_eps);
 }
 
 // x = descriptors + descriptor_encoder(descriptors) + keypoint_encoder(geometry), normalised.
@@ -168,20 +145,7 @@ void FastNetwork::keys_values(std::size_t layer, const float* x, int rows, float
   linear(isa_, t.query, x, rows, d, q, d, Activation::kNone);
   linear(isa_, t.key, x, rows, d, s.k.data(), d, Activation::kNone);
   linear(isa_, t.value, x, rows, d, s.v.data(), d, Activation::kNone);
-  std::fill(pool_max, pool_max + d, -std::numeric_limits<float>::infinity());
-  for (int r = 0; r < rows; ++r)
-    for (int c = 0; c < d; ++c) pool_max[c] = std::max(pool_max[c], s.k[r * d + c]);
-  for (int r = 0; r < rows; ++r)
-    for (int c = 0; c < d; ++c) s.k[r * d + c] -= pool_max[c];
-  exp_in_place(isa_, s.k.data(), static_cast<std::size_t>(rows) * d);
-  std::fill(pool_sum, pool_sum + d, 0.0F);
-  std::fill(pool_acc, pool_acc + d, 0.0F);
-  for (int r = 0; r < rows; ++r) {
-    for (int c = 0; c < d; ++c) {
-      pool_sum[c] += s.k[r * d + c];
-      pool_acc[c] += s.k[r * d + c] * s.v[r * d + c];
-    }
-  }
+  RowSteps::pool(isa_, s.k.data(), s.v.data(), rows, d, pool_max, pool_sum, pool_acc);
 }
 
 // The rest of the layer: sigmoid(q) gates the pool, projection, residual, norm, feed-forward.
@@ -190,11 +154,7 @@ void FastNetwork::cross_boost(std::size_t layer, const float* pooled, const floa
   const Layer& t = layers_[layer];
   const int d = config_.descriptor_dim;
   float* gated = s.k.data();
-  const auto n = static_cast<std::size_t>(rows) * d;
-  std::copy(q, q + n, gated);
-  sigmoid_in_place(isa_, gated, n);
-  for (int r = 0; r < rows; ++r)
-    for (int c = 0; c < d; ++c) gated[r * d + c] *= pooled[c];
+  RowSteps::gate(isa_, q, pooled, rows, d, gated);
   linear(isa_, t.proj, gated, rows, d, x, d, Activation::kNone, x, d);
   layer_norm(t.attn_norm, x, rows);
   linear(isa_, t.ffn_in, x, rows, d, s.a.data(), t.ffn_in.out, Activation::kReLU);
@@ -220,13 +180,7 @@ void FastNetwork::finish(const float* x, int rows, float* out, Scratch& s) const
       break;
   }
   if (!config_.l2_normalization) return;
-  for (int r = 0; r < rows; ++r) {
-    float* row = out + static_cast<std::ptrdiff_t>(r) * w;
-    const float norm = sum_of(row, w, [](float v) { return v * v; });
-    // torch.nn.functional.normalize divides by max(norm, 1e-12).
-    const float inv = 1.0F / std::max(std::sqrt(norm), 1e-12F);
-    for (int c = 0; c < w; ++c) row[c] *= inv;
-  }
+  RowSteps::l2_normalize(out, rows, w);
 }
 
 void FastNetwork::forward(const float* geometry, const float* descriptors, int n, float* out,
