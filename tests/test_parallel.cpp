@@ -15,6 +15,7 @@ std::vector<int> counts_of(std::size_t n, int threads) {
   std::vector<std::atomic<int>> hits(n);
   parallel_for(n, threads, [&](std::size_t i) { ++hits[i]; });
   std::vector<int> out;
+  out.reserve(n);
   for (auto& h : hits) out.push_back(h.load());
   return out;
 }
@@ -41,6 +42,7 @@ TEST(ParallelFor, UsesMoreThanTheCallingThread) {
 TEST(ParallelFor, NestedAndConcurrentCallsFinish) {
   std::atomic<long> total{0};
   std::vector<std::thread> callers;
+  callers.reserve(3);
   for (int c = 0; c < 3; ++c) {
     callers.emplace_back([&] {
       parallel_for(20, 2, [&](std::size_t i) {

@@ -104,7 +104,7 @@ TEST(FastAp, GradientMatchesFiniteDifferences) {
   };
   torch::Tensor d = d0.clone().requires_grad_(true);
   loss_of(d).backward();
-  const torch::Tensor analytic = d.grad();
+  const torch::Tensor& analytic = d.grad();
   const double eps = 1e-6;
   double worst = 0.0;
   for (int64_t i = 0; i < d0.numel(); ++i) {

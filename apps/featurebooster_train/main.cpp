@@ -36,11 +36,13 @@ struct TrainOptions {
   std::string model_config = "SIFT+Boost-F";
   int steps = 2000, batch_size = 16, warmup = 500, pairs_per_image = 4, max_num_features = 2048;
   int validate_every = 200, num_threads = 0;
+  int bins = 10;  // FastAP histogram bins (the paper's 10)
   int stop_at_step = 0;  // 0: run to --steps
   double lr = 1e-3, lambda = 10.0, validation_fraction = 0.1;
   unsigned seed = 0;
   bool resume = false;
   std::string init = "raw";    // raw: raw_descriptor_start(); random: random_weights()
+  std::vector<std::string> frozen;  // parameter name prefixes kept at their initial values
   std::string sequences_path;  // set: write the held-out images as HPatches sequences, exit
 };
 
@@ -307,15 +309,20 @@ void train(const TrainOptions& o) {
       fb::FastApResult& original = originals[index];  // fixed: computed once per pair
       if (!original.ap.defined()) {
         original = fb::fastap(distances(p.first.descriptors, p.second.descriptors, input_binary),
-                              labels, input_binary ? c.descriptor_dim : 4.0);
+                              labels, input_binary ? c.descriptor_dim : 4.0, o.bins);
       }
       const torch::Tensor a = model->forward(p.first.geometry, p.first.descriptors);
       const torch::Tensor bb = model->forward(p.second.geometry, p.second.descriptors);
       const auto boosted =
-          fb::fastap(distances(a, bb, binary), labels, binary ? c.output_dim : 4.0);
+          fb::fastap(distances(a, bb, binary), labels, binary ? c.output_dim : 4.0, o.bins);
       const torch::Tensor loss = fb::booster_loss(boosted, original, o.lambda) / o.batch_size;
       loss.backward();
       step_loss += loss.item<double>();
+    }
+    for (const auto& p : model->named_parameters()) {
+      for (const auto& prefix : o.frozen) {
+        if (p.key().rfind(prefix, 0) == 0 && p.value().grad().defined()) p.value().grad().zero_();
+      }
     }
     optimiser.step();
     const int done = step + 1;
@@ -368,6 +375,9 @@ int main(int argc, char** argv) {
   app.add_option("--warmup", o.warmup, "Linear warm-up steps, then cosine decay")
       ->capture_default_str();
   app.add_option("--lambda", o.lambda, "Weight of the boost term")->capture_default_str();
+  app.add_option("--bins", o.bins, "FastAP histogram bins")
+      ->capture_default_str()
+      ->check(CLI::Range(2, 1000));
   app.add_option("--pairs_per_image", o.pairs_per_image, "Warped pairs made from each image")
       ->capture_default_str();
   app.add_option("--max_num_features", o.max_num_features, "Features per image")
@@ -381,6 +391,9 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--stop_at_step", o.stop_at_step,
                  "Stop (with a checkpoint) at this step; --resume continues the same schedule");
+  app.add_option("--frozen", o.frozen,
+                 "Parameter name prefixes left untrained (e.g. kenc: no geometry embedding "
+                 "from a raw start)");
   app.add_option("--init", o.init,
                  "Start: raw (the raw descriptor, see warm_start.hpp) or random weights")
       ->capture_default_str();

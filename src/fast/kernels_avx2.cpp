@@ -184,12 +184,12 @@ struct Int8 {
       const float* x = x_row(b, r);
       const float scale = row_scale(x, in);
       b.scale[r] = scale;
-      const __m256 scale_v = _mm256_set1_ps(scale);
+      const __m256 inverse = _mm256_set1_ps(1.0F / scale);  // as int8_quantise()
       auto* dst = reinterpret_cast<std::uint8_t*>(b.packed +
                                                   static_cast<std::ptrdiff_t>(r) * b.packed_stride);
       for (int k = 0; k < in; k += kLanes) {
         const __m256 v = _mm256_maskload_ps(x + k, lane_mask(in - k));  // padding -> 128
-        __m256i q = _mm256_cvtps_epi32(_mm256_div_ps(v, scale_v));
+        __m256i q = _mm256_cvtps_epi32(_mm256_mul_ps(v, inverse));
         q = _mm256_min_epi32(_mm256_max_epi32(q, _mm256_set1_epi32(-127)), _mm256_set1_epi32(127));
         q = _mm256_shuffle_epi8(_mm256_add_epi32(q, _mm256_set1_epi32(128)), low_bytes);
         const __m128i bytes =

@@ -163,12 +163,12 @@ struct Int8 {
       const float top = *std::max_element(lanes, lanes + kLanes);
       const float scale = top > 0.0F ? top / 127.0F : 1.0F;  // as int8_row_scale()
       b.scale[r] = scale;
-      const __m512 scale_v = _mm512_set1_ps(scale);
+      const __m512 inverse = _mm512_set1_ps(1.0F / scale);  // as int8_quantise()
       auto* dst = reinterpret_cast<std::uint8_t*>(b.packed +
                                                   static_cast<std::ptrdiff_t>(r) * b.packed_stride);
       for (int k = 0; k < in; k += kLanes) {
         const __m512 v = _mm512_maskz_loadu_ps(lane_mask(in - k), x + k);  // padding -> 128
-        __m512i q = clamp_epi32(to_int(_mm512_div_ps(v, scale_v)), -127, 127);
+        __m512i q = clamp_epi32(to_int(_mm512_mul_ps(v, inverse)), -127, 127);
         q = _mm512_add_epi32(q, _mm512_set1_epi32(128));
         _mm_storeu_si128(reinterpret_cast<__m128i*>(dst + k), to_bytes(q));
       }

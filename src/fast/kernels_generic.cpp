@@ -71,7 +71,8 @@ void linear_int8(const PackedLinear& w, const LinearArgs& a) {
   for (int r = 0; r < a.rows; ++r) {
     const float* x = x_row(a, r);
     const float scale = int8_row_scale(x, w.in);
-    for (int k = 0; k < w.in; ++k) q[k] = int8_quantise(x[k], scale);
+    const float inverse = 1.0F / scale;
+    for (int k = 0; k < w.in; ++k) q[k] = int8_quantise(x[k], inverse);
     for (int col = 0; col < w.out; col += kCols) {
       std::int32_t iacc[kCols] = {};
       for (int k = 0; k < w.in_padded; ++k) {

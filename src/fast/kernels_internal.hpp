@@ -57,10 +57,10 @@ inline float int8_row_scale(const float* x, int n) {
   return max_abs > 0.0F ? max_abs / 127.0F : 1.0F;
 }
 
-// q = round_to_nearest_even(x / scale) + 128; the division (not a reciprocal) matches the SIMD
-// versions bit for bit.
-inline std::uint8_t int8_quantise(float x, float scale) {
-  const long q = std::lrint(x / scale);
+// q = round_to_nearest_even(x * (1 / scale)) + 128: a product by the float reciprocal (a
+// division per value cost more than the int8 products), the same on every ISA bit for bit.
+inline std::uint8_t int8_quantise(float x, float inverse_scale) {
+  const long q = std::lrint(x * inverse_scale);
   return static_cast<std::uint8_t>(std::clamp(q, -127L, 127L) + 128);
 }
 
