@@ -77,18 +77,23 @@ TEST(FastAp, PerfectAndReversedRankingsGiveKnownAp) {
 }
 
 TEST(FastAp, HistogramsAreTheTriangularKernels) {
-  // The definition: every distance weighted by each bin's triangular kernel.
+  // The definition: every distance weighted by each bin's triangular kernel (the paper's 10
+  // bins, and the 40 that the shipped SIFT models train with).
   torch::manual_seed(4);
   const torch::Tensor d = torch::rand({5, 40}, torch::kFloat64) * 4.0;
   const torch::Tensor labels = torch::randint(-1, 2, {5, 40});
-  const torch::Tensor centres = torch::linspace(0.0, 4.0, 10, torch::kFloat64);
-  const torch::Tensor pulse = torch::relu(1.0 - (d.unsqueeze(-1) - centres).abs() / (4.0 / 9));
-  const torch::Tensor pos = (labels == 1).to(torch::kFloat64).unsqueeze(-1);
-  const torch::Tensor all = pos + (labels == 0).to(torch::kFloat64).unsqueeze(-1);
-  const torch::Tensor h_pos = (pulse * pos).sum(1), h_all = (pulse * all).sum(1);
-  const torch::Tensor ap = (h_pos * h_pos.cumsum(1) / h_all.cumsum(1).clamp_min(1e-8)).sum(1) /
-                           pos.sum({1, 2}).clamp_min(1.0);
-  EXPECT_LT((fb::fastap(d, labels, 4.0).ap - ap).abs().max().item<double>(), 1e-12);
+  for (const int64_t bins : {10, 40}) {
+    const torch::Tensor centres = torch::linspace(0.0, 4.0, bins, torch::kFloat64);
+    const double width = 4.0 / static_cast<double>(bins - 1);
+    const torch::Tensor pulse = torch::relu(1.0 - (d.unsqueeze(-1) - centres).abs() / width);
+    const torch::Tensor pos = (labels == 1).to(torch::kFloat64).unsqueeze(-1);
+    const torch::Tensor all = pos + (labels == 0).to(torch::kFloat64).unsqueeze(-1);
+    const torch::Tensor h_pos = (pulse * pos).sum(1), h_all = (pulse * all).sum(1);
+    const torch::Tensor ap = (h_pos * h_pos.cumsum(1) / h_all.cumsum(1).clamp_min(1e-8)).sum(1) /
+                             pos.sum({1, 2}).clamp_min(1.0);
+    EXPECT_LT((fb::fastap(d, labels, 4.0, bins).ap - ap).abs().max().item<double>(), 1e-12)
+        << bins << " bins";
+  }
 }
 
 TEST(FastAp, GradientMatchesFiniteDifferences) {

@@ -36,13 +36,12 @@ struct TrainOptions {
   std::string model_config = "SIFT+Boost-F";
   int steps = 2000, batch_size = 16, warmup = 500, pairs_per_image = 4, max_num_features = 2048;
   int validate_every = 200, num_threads = 0;
-  int bins = 10;  // FastAP histogram bins (the paper's 10)
+  int bins = 10;         // FastAP histogram bins (the paper's 10)
   int stop_at_step = 0;  // 0: run to --steps
   double lr = 1e-3, lambda = 10.0, validation_fraction = 0.1;
   unsigned seed = 0;
   bool resume = false;
   std::string init = "raw";    // raw: raw_descriptor_start(); random: random_weights()
-  std::vector<std::string> frozen;  // parameter name prefixes kept at their initial values
   std::string sequences_path;  // set: write the held-out images as HPatches sequences, exit
 };
 
@@ -319,11 +318,6 @@ void train(const TrainOptions& o) {
       loss.backward();
       step_loss += loss.item<double>();
     }
-    for (const auto& p : model->named_parameters()) {
-      for (const auto& prefix : o.frozen) {
-        if (p.key().rfind(prefix, 0) == 0 && p.value().grad().defined()) p.value().grad().zero_();
-      }
-    }
     optimiser.step();
     const int done = step + 1;
     if (done % 10 == 0 || done == o.steps) {
@@ -391,9 +385,6 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--stop_at_step", o.stop_at_step,
                  "Stop (with a checkpoint) at this step; --resume continues the same schedule");
-  app.add_option("--frozen", o.frozen,
-                 "Parameter name prefixes left untrained (e.g. kenc: no geometry embedding "
-                 "from a raw start)");
   app.add_option("--init", o.init,
                  "Start: raw (the raw descriptor, see warm_start.hpp) or random weights")
       ->capture_default_str();
