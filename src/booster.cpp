@@ -111,6 +111,9 @@ Booster::Booster(ModelConfig config, std::shared_ptr<const TensorMap> tensors, E
                                                                         : fast::Precision::kFloat32;
   fast_ =
       std::make_shared<const fast::FastNetwork>(config_, *tensors_, precision, fast::detect_isa());
+  // The reference network has checked the tensors; the fast engine keeps its own packed copy,
+  // so this one would only hold a third copy of the weights (tensors_ serves with_engine()).
+  network_.reset();
 }
 
 Booster Booster::load(const std::string& model, const std::string& config, EngineOptions engine) {

@@ -79,7 +79,7 @@ class Booster {
   Booster(ModelConfig config, std::shared_ptr<const TensorMap> tensors, EngineOptions engine);
   ModelConfig config_;
   std::shared_ptr<const TensorMap> tensors_;
-  std::shared_ptr<const Network> network_;
+  std::shared_ptr<const Network> network_;         // the reference engine, kept only when it runs
   std::shared_ptr<const fast::FastNetwork> fast_;  // null: the reference engine runs
   EngineOptions engine_;
 };
