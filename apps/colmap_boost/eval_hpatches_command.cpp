@@ -11,6 +11,7 @@
 #include "commands.hpp"
 #include "eval_features.hpp"
 #include "json_output.hpp"
+#include "results_table.hpp"
 
 namespace {
 
@@ -139,21 +140,17 @@ void run_hpatches(const HpatchesOptions& o) {
   write_json_file(o.output_path, results);
   if (!o.plot_path.empty()) fb::write_png(o.plot_path, fb::plot_mma_curves(thresholds, curves));
 
-  std::cout << std::left << std::setw(28) << "method" << std::right << std::setw(10) << "features"
-            << std::setw(10) << "matches" << std::setw(8) << "MMA@1" << std::setw(8) << "MMA@3"
-            << std::setw(8) << "MMA@5" << std::setw(8) << "MMA@10" << '\n';
+  const std::vector<TableColumn> columns = {{"features", 10, 1}, {"matches", 10, 1}, {"MMA@1"},
+                                            {"MMA@3"},           {"MMA@5"},          {"MMA@10"}};
+  print_table_header(columns);
   for (std::size_t i = 0; i < curves.size(); ++i) {
     const fb::MmaCurves& c = curves[i];
     const auto& r = results["methods"][methods[i].name()];
-    std::cout << std::left << std::setw(28) << c.method << std::right << std::fixed
-              << std::setprecision(1) << std::setw(10) << r["num_features"].get<double>()
-              << std::setw(10) << r["num_matches"].get<double>() << std::setprecision(3);
-    for (int t : {0, 2, 4, 9}) std::cout << std::setw(8) << c.all[static_cast<std::size_t>(t)];
-    std::cout << '\n';
+    std::vector<double> row = {r["num_features"].get<double>(), r["num_matches"].get<double>()};
+    for (int t : {0, 2, 4, 9}) row.push_back(c.all[static_cast<std::size_t>(t)]);
+    print_table_row(c.method, columns, row);
   }
-  std::cout << "results: " << o.output_path << " ("
-            << std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count()
-            << " s)\n";
+  print_results_written(o.output_path, start);
 }
 
 }  // namespace

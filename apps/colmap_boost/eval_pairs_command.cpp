@@ -10,6 +10,7 @@
 #include "commands.hpp"
 #include "eval_features.hpp"
 #include "json_output.hpp"
+#include "results_table.hpp"
 
 namespace {
 
@@ -52,9 +53,9 @@ void run_pairs(const PairsOptions& o) {
   const std::vector<double> thresholds = {5, 10, 20};
 
   nlohmann::json results = {{"methods", nlohmann::json::object()}};
-  std::cout << std::left << std::setw(28) << "method" << std::right << std::setw(8) << "AUC@5"
-            << std::setw(8) << "AUC@10" << std::setw(8) << "AUC@20" << std::setw(10) << "matches"
-            << std::setw(10) << "inliers" << '\n';
+  const std::vector<TableColumn> columns = {
+      {"AUC@5"}, {"AUC@10"}, {"AUC@20"}, {"matches", 10, 1}, {"inliers", 10, 1}};
+  print_table_header(columns);
   for (const EvalMethod& method : methods) {
     if (method.feature() != "orb") sift.extract(o.image_path, {names.begin(), names.end()});
     std::map<std::string, EvalFeatures> features;
@@ -77,15 +78,10 @@ void run_pairs(const PairsOptions& o) {
     results["methods"][method.name()] = {{"auc", {{"5", auc[0]}, {"10", auc[1]}, {"20", auc[2]}}},
                                          {"num_matches", matches / n},
                                          {"num_inliers", inliers / n}};
-    std::cout << std::left << std::setw(28) << method.label() << std::right << std::fixed
-              << std::setprecision(3) << std::setw(8) << auc[0] << std::setw(8) << auc[1]
-              << std::setw(8) << auc[2] << std::setprecision(1) << std::setw(10) << matches / n
-              << std::setw(10) << inliers / n << '\n';
+    print_table_row(method.label(), columns, {auc[0], auc[1], auc[2], matches / n, inliers / n});
   }
   write_json_file(o.output_path, results);
-  std::cout << "results: " << o.output_path << " ("
-            << std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count()
-            << " s)\n";
+  print_results_written(o.output_path, start);
 }
 
 }  // namespace
