@@ -48,10 +48,8 @@ void exp_in_place_avx2(float* x, std::size_t n) {
   std::size_t i = 0;
   for (; i + 8 <= n; i += 8) _mm256_storeu_ps(x + i, exp8(_mm256_loadu_ps(x + i)));
   if (i == n) return;
-  alignas(32) float tail[8] = {};
-  for (std::size_t k = i; k < n; ++k) tail[k - i] = x[k];
-  _mm256_store_ps(tail, exp8(_mm256_load_ps(tail)));
-  for (std::size_t k = i; k < n; ++k) x[k] = tail[k - i];
+  const __m256i mask = lanes(static_cast<int>(n - i));
+  _mm256_maskstore_ps(x + i, mask, exp8(_mm256_maskload_ps(x + i, mask)));
 }
 
 void layer_norm_avx2(float* x, int rows, int d, const float* gamma, const float* beta, float eps) {

@@ -35,7 +35,7 @@ __m512 exp16(__m512 v) {
   return _mm512_mul_ps(p, _mm512_castsi512_ps(e));
 }
 
-// GCC 12's sum16 trips the same warning: sum the lanes through memory.
+// GCC 12's _mm512_reduce_add_ps trips the same warning: sum the lanes through memory.
 float sum16(__m512 v) {
   alignas(64) float part[16];
   _mm512_store_ps(part, v);
@@ -52,7 +52,7 @@ void exp_in_place_avx512(float* x, std::size_t n) {
   std::size_t i = 0;
   for (; i + 16 <= n; i += 16) _mm512_storeu_ps(x + i, exp16(_mm512_loadu_ps(x + i)));
   if (i == n) return;
-  const auto mask = static_cast<__mmask16>((1U << (n - i)) - 1U);
+  const __mmask16 mask = lanes(static_cast<int>(n - i));
   _mm512_mask_storeu_ps(x + i, mask, exp16(_mm512_maskz_loadu_ps(mask, x + i)));
 }
 
