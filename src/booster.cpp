@@ -13,12 +13,13 @@ namespace featurebooster {
 namespace {
 
 void check_finite(const RowMatrixXf& m, const char* what) {
-  if (!m.allFinite()) {
-    for (Eigen::Index i = 0; i < m.rows(); ++i) {
-      if (!m.row(i).allFinite()) {
-        throw Error(std::string(what) + " of keypoint " + std::to_string(i) +
-                    " contain NaN or infinite values");
-      }
+  // x * 0 is 0 for finite x and NaN otherwise: one vectorised sum instead of Eigen's
+  // allFinite(), which took 2 % of an int8 boost.
+  if ((m.array() * 0.0F).sum() == 0.0F) return;
+  for (Eigen::Index i = 0; i < m.rows(); ++i) {
+    if (!m.row(i).allFinite()) {
+      throw Error(std::string(what) + " of keypoint " + std::to_string(i) +
+                  " contain NaN or infinite values");
     }
   }
 }

@@ -178,12 +178,14 @@ TEST(FastEngine, RowStepsMatchTheirFormulasOnEveryIsa) {
       EXPECT_LE((y - norm_want).cwiseAbs().maxCoeff(), 1e-5F) << at;
       fast::RowSteps::gate(isa, x.data(), beta.data(), kRowCount, d, y.data());
       EXPECT_LE((y - gate_want).cwiseAbs().maxCoeff(), 1e-5F) << at;
-      y = x;
+      // Keys and values side by side in one matrix, as the fused query/key/value product
+      // leaves them: rows 2d apart.
+      fb::RowMatrixXf keys_values(kRowCount, 2 * d);
+      keys_values << x, v;
       Eigen::RowVectorXf largest(d), sum(d), acc(d);
-      fast::RowSteps::pool(isa, y.data(), v.data(), kRowCount, d, largest.data(), sum.data(),
-                           acc.data());
+      fast::RowSteps::pool(isa, keys_values.data(), keys_values.data() + d, kRowCount, d, 2 * d,
+                           largest.data(), sum.data(), acc.data());
       EXPECT_EQ(largest, top) << at;
-      EXPECT_LE((y - e).cwiseAbs().maxCoeff(), 1e-6F) << at;
       EXPECT_LE((sum - sum_want).cwiseAbs().maxCoeff(), 1e-5F) << at;
       EXPECT_LE((acc - acc_want).cwiseAbs().maxCoeff(), 1e-5F) << at;
     }

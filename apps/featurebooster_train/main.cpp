@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <limits>
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <random>
@@ -39,6 +40,9 @@ struct TrainOptions {
   int bins = 10;         // FastAP histogram bins (the paper's 10)
   int stop_at_step = 0;  // 0: run to --steps
   double lr = 1e-3, lambda = 10.0, validation_fraction = 0.1;
+  double negative_px = 15.0;    // the paper's: errors between 3 px and this are ignored
+  bool symmetric = false;       // queries from both images of a pair, not only the first
+  double clip_grad_norm = 0.0;  // > 0: gradients rescaled to at most this norm per step
   unsigned seed = 0;
   bool resume = false;
   std::string init = "raw";    // raw: raw_descriptor_start(); random: random_weights()
@@ -163,11 +167,21 @@ torch::Tensor distances(const torch::Tensor& a, const torch::Tensor& b, bool bin
   return binary ? fb::binary_distances(a, b) : fb::float_distances(a, b);
 }
 
-torch::Tensor labels_of(const Pair& p) {
+torch::Tensor labels_of(const Pair& p, double negative_px) {
   const Eigen::MatrixXi l =
-      fb::homography_labels(p.first.keypoints, p.second.keypoints, p.homography);
+      fb::homography_labels(p.first.keypoints, p.second.keypoints, p.homography, 3.0, negative_px);
   const Eigen::Matrix<int, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> r = l;
   return torch::from_blob(const_cast<int*>(r.data()), {r.rows(), r.cols()}, torch::kInt32).clone();
+}
+
+// FastAP of every query of the first image against the second; with `symmetric`, also of every
+// query of the second against the first (mutual matches need both directions right).
+fb::FastApResult pair_ap(const torch::Tensor& d, const torch::Tensor& labels, double max_distance,
+                         int bins, bool symmetric) {
+  fb::FastApResult r = fb::fastap(d, labels, max_distance, bins);
+  if (!symmetric) return r;
+  const fb::FastApResult back = fb::fastap(d.t(), labels.t(), max_distance, bins);
+  return {torch::cat({r.ap, back.ap}), torch::cat({r.valid, back.valid})};
 }
 
 // Mean matching accuracy at 3 px with mutual nearest neighbours, as eval_hpatches measures it.
@@ -293,6 +307,7 @@ void train(const TrainOptions& o) {
   std::vector<fb::FastApResult> originals(train_pairs.size());
   const auto t0 = std::chrono::steady_clock::now();
   const int last = o.stop_at_step > 0 ? std::min(o.stop_at_step, o.steps) : o.steps;
+  double largest_norm = 0.0;
   for (int step = start; step < last; ++step) {
     for (auto& group : optimiser.param_groups())
       static_cast<torch::optim::AdamWOptions&>(group.options()).lr(learning_rate(o, step));
@@ -304,28 +319,35 @@ void train(const TrainOptions& o) {
     for (int b = 0; b < o.batch_size; ++b) {
       const std::size_t index = any(pick);
       const Pair& p = train_pairs[index];
-      const torch::Tensor labels = labels_of(p);
+      const torch::Tensor labels = labels_of(p, o.negative_px);
       fb::FastApResult& original = originals[index];  // fixed: computed once per pair
       if (!original.ap.defined()) {
-        original = fb::fastap(distances(p.first.descriptors, p.second.descriptors, input_binary),
-                              labels, input_binary ? c.descriptor_dim : 4.0, o.bins);
+        original = pair_ap(distances(p.first.descriptors, p.second.descriptors, input_binary),
+                           labels, input_binary ? c.descriptor_dim : 4.0, o.bins, o.symmetric);
       }
       const torch::Tensor a = model->forward(p.first.geometry, p.first.descriptors);
       const torch::Tensor bb = model->forward(p.second.geometry, p.second.descriptors);
-      const auto boosted =
-          fb::fastap(distances(a, bb, binary), labels, binary ? c.output_dim : 4.0, o.bins);
+      const auto boosted = pair_ap(distances(a, bb, binary), labels, binary ? c.output_dim : 4.0,
+                                   o.bins, o.symmetric);
       const torch::Tensor loss = fb::booster_loss(boosted, original, o.lambda) / o.batch_size;
       loss.backward();
       step_loss += loss.item<double>();
     }
+    // The whole gradient's norm, reported (largest since the last line) and optionally clipped:
+    // one degenerate pair can otherwise undo hundreds of steps.
+    const double norm = torch::nn::utils::clip_grad_norm_(
+        model->parameters(),
+        o.clip_grad_norm > 0.0 ? o.clip_grad_norm : std::numeric_limits<double>::infinity());
+    largest_norm = std::max(largest_norm, norm);
     optimiser.step();
     const int done = step + 1;
     if (done % 10 == 0 || done == o.steps) {
       const double seconds =
           std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       std::cerr << "train: step " << done << " / " << o.steps << "  loss " << step_loss << "  lr "
-                << learning_rate(o, step) << "  " << (done - start) * o.batch_size / seconds
-                << " pairs/s\n";
+                << learning_rate(o, step) << "  gradient norm (largest) " << largest_norm << "  "
+                << (done - start) * o.batch_size / seconds << " pairs/s\n";
+      largest_norm = 0.0;
     }
     if (done % o.validate_every == 0 || done == last) {
       const double mma = validation_mma3(val_pairs, model, true);
@@ -372,6 +394,17 @@ int main(int argc, char** argv) {
   app.add_option("--bins", o.bins, "FastAP histogram bins")
       ->capture_default_str()
       ->check(CLI::Range(2, 1000));
+  app.add_option("--negative_px", o.negative_px,
+                 "Reprojection error (px) above which a keypoint pair is a negative; between 3 px "
+                 "and this it is ignored")
+      ->capture_default_str()
+      ->check(CLI::Range(3.0, 1000.0));
+  app.add_flag("--symmetric", o.symmetric,
+               "Queries from both images of each pair (default: the first image's, as the paper)");
+  app.add_option("--clip_grad_norm", o.clip_grad_norm,
+                 "Rescale each step's gradient to at most this norm (0: no clipping)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   app.add_option("--pairs_per_image", o.pairs_per_image, "Warped pairs made from each image")
       ->capture_default_str();
   app.add_option("--max_num_features", o.max_num_features, "Features per image")

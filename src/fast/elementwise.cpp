@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <cstring>
 #include <limits>
+#include <vector>
 
 #include "fast/exp_polynomial.hpp"
 
@@ -79,30 +80,31 @@ void RowSteps::layer_norm(Isa isa, float* x, int rows, int d, const float* gamma
   }
 }
 
-void RowSteps::pool(Isa isa, float* k, const float* v, int rows, int d, float* largest, float* sum,
-                    float* acc) {
+void RowSteps::pool(Isa isa, const float* k, const float* v, int rows, int d, int stride,
+                    float* largest, float* sum, float* acc) {
   switch (isa) {
     case Isa::kAvx512:
-      detail::pool_avx512(k, v, rows, d, largest, sum, acc);
+      detail::pool_avx512(k, v, rows, d, stride, largest, sum, acc);
       return;
     case Isa::kAvx2:
-      detail::pool_avx2(k, v, rows, d, largest, sum, acc);
+      detail::pool_avx2(k, v, rows, d, stride, largest, sum, acc);
       return;
     case Isa::kGeneric:
       break;
   }
+  const auto at = [stride](int r, int c) { return static_cast<std::ptrdiff_t>(r) * stride + c; };
   std::fill(largest, largest + d, -std::numeric_limits<float>::infinity());
   for (int r = 0; r < rows; ++r)
-    for (int c = 0; c < d; ++c) largest[c] = std::max(largest[c], k[r * d + c]);
-  for (int r = 0; r < rows; ++r)
-    for (int c = 0; c < d; ++c) k[r * d + c] -= largest[c];
-  exp_in_place(isa, k, static_cast<std::size_t>(rows) * d);
+    for (int c = 0; c < d; ++c) largest[c] = std::max(largest[c], k[at(r, c)]);
   std::fill(sum, sum + d, 0.0F);
   std::fill(acc, acc + d, 0.0F);
+  std::vector<float> e(static_cast<std::size_t>(d));
   for (int r = 0; r < rows; ++r) {
+    for (int c = 0; c < d; ++c) e[c] = k[at(r, c)] - largest[c];
+    exp_in_place(isa, e.data(), e.size());
     for (int c = 0; c < d; ++c) {
-      sum[c] += k[r * d + c];
-      acc[c] += k[r * d + c] * v[r * d + c];
+      sum[c] += e[c];
+      acc[c] += e[c] * v[at(r, c)];
     }
   }
 }

@@ -17,10 +17,11 @@ struct RowSteps {
   // x = (x - mean) / sqrt(var + eps) * gamma + beta, per row.
   static void layer_norm(Isa isa, float* x, int rows, int d, const float* gamma, const float* beta,
                          float eps);
-  // A tile's share of the AFT pool: per channel the largest key; k becomes e^(k - largest);
-  // sum += k and acc += k * v over the rows (sum and acc start at zero here).
-  static void pool(Isa isa, float* k, const float* v, int rows, int d, float* largest, float* sum,
-                   float* acc);
+  // A tile's share of the AFT pool: per channel the largest key, and over the rows
+  // sum = sum of e^(k - largest), acc = sum of e^(k - largest) * v. k and v rows are `stride`
+  // floats apart (they may sit side by side in one fused query/key/value output).
+  static void pool(Isa isa, const float* k, const float* v, int rows, int d, int stride,
+                   float* largest, float* sum, float* acc);
   // Each row divided by max(|row|, 1e-12), as torch.nn.functional.normalize (all ISAs: scalar).
   static void l2_normalize(float* x, int rows, int d);
   // out = sigmoid(q) * pooled, pooled broadcast over the rows.
@@ -32,8 +33,10 @@ void exp_in_place_avx2(float* x, std::size_t n);
 void exp_in_place_avx512(float* x, std::size_t n);
 void layer_norm_avx2(float* x, int rows, int d, const float* gamma, const float* beta, float eps);
 void layer_norm_avx512(float* x, int rows, int d, const float* gamma, const float* beta, float eps);
-void pool_avx2(float* k, const float* v, int rows, int d, float* largest, float* sum, float* acc);
-void pool_avx512(float* k, const float* v, int rows, int d, float* largest, float* sum, float* acc);
+void pool_avx2(const float* k, const float* v, int rows, int d, int stride, float* largest,
+               float* sum, float* acc);
+void pool_avx512(const float* k, const float* v, int rows, int d, int stride, float* largest,
+                 float* sum, float* acc);
 void gate_avx2(const float* q, const float* pooled, int rows, int d, float* out);
 void gate_avx512(const float* q, const float* pooled, int rows, int d, float* out);
 }  // namespace detail

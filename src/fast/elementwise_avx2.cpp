@@ -78,20 +78,21 @@ void layer_norm_avx2(float* x, int rows, int d, const float* gamma, const float*
   }
 }
 
-void pool_avx2(float* k, const float* v, int rows, int d, float* largest, float* sum, float* acc) {
+void pool_avx2(const float* k, const float* v, int rows, int d, int stride, float* largest,
+               float* sum, float* acc) {
   for (int c = 0; c < d; c += 8) {
     const __m256i m = lanes(d - c);
     __m256 top = _mm256_set1_ps(-std::numeric_limits<float>::infinity());
     for (int r = 0; r < rows; ++r)
-      top = _mm256_max_ps(top, _mm256_maskload_ps(k + static_cast<std::ptrdiff_t>(r) * d + c, m));
+      top = _mm256_max_ps(top,
+                          _mm256_maskload_ps(k + static_cast<std::ptrdiff_t>(r) * stride + c, m));
     __m256 s = _mm256_setzero_ps();
     __m256 a = _mm256_setzero_ps();
     for (int r = 0; r < rows; ++r) {
-      float* kr = k + static_cast<std::ptrdiff_t>(r) * d + c;
-      const __m256 e = exp8(_mm256_sub_ps(_mm256_maskload_ps(kr, m), top));
-      _mm256_maskstore_ps(kr, m, e);
+      const std::ptrdiff_t i = static_cast<std::ptrdiff_t>(r) * stride + c;
+      const __m256 e = exp8(_mm256_sub_ps(_mm256_maskload_ps(k + i, m), top));
       s = _mm256_add_ps(s, e);
-      a = _mm256_fmadd_ps(e, _mm256_maskload_ps(v + static_cast<std::ptrdiff_t>(r) * d + c, m), a);
+      a = _mm256_fmadd_ps(e, _mm256_maskload_ps(v + i, m), a);
     }
     _mm256_maskstore_ps(largest + c, m, top);
     _mm256_maskstore_ps(sum + c, m, s);

@@ -82,24 +82,22 @@ void layer_norm_avx512(float* x, int rows, int d, const float* gamma, const floa
   }
 }
 
-void pool_avx512(float* k, const float* v, int rows, int d, float* largest, float* sum,
-                 float* acc) {
+void pool_avx512(const float* k, const float* v, int rows, int d, int stride, float* largest,
+                 float* sum, float* acc) {
   for (int c = 0; c < d; c += 16) {
     const __mmask16 m = lanes(d - c);
     __m512 top = _mm512_set1_ps(-std::numeric_limits<float>::infinity());
     for (int r = 0; r < rows; ++r) {
       top = _mm512_maskz_max_ps(
-          kAll, top, _mm512_maskz_loadu_ps(m, k + static_cast<std::ptrdiff_t>(r) * d + c));
+          kAll, top, _mm512_maskz_loadu_ps(m, k + static_cast<std::ptrdiff_t>(r) * stride + c));
     }
     __m512 s = _mm512_setzero_ps();
     __m512 a = _mm512_setzero_ps();
     for (int r = 0; r < rows; ++r) {
-      float* kr = k + static_cast<std::ptrdiff_t>(r) * d + c;
-      const __m512 e = exp16(_mm512_sub_ps(_mm512_maskz_loadu_ps(m, kr), top));
-      _mm512_mask_storeu_ps(kr, m, e);
+      const std::ptrdiff_t i = static_cast<std::ptrdiff_t>(r) * stride + c;
+      const __m512 e = exp16(_mm512_sub_ps(_mm512_maskz_loadu_ps(m, k + i), top));
       s = _mm512_add_ps(s, e);
-      a = _mm512_fmadd_ps(e, _mm512_maskz_loadu_ps(m, v + static_cast<std::ptrdiff_t>(r) * d + c),
-                          a);
+      a = _mm512_fmadd_ps(e, _mm512_maskz_loadu_ps(m, v + i), a);
     }
     _mm512_mask_storeu_ps(largest + c, m, top);
     _mm512_mask_storeu_ps(sum + c, m, s);

@@ -23,6 +23,24 @@ PackedLinear linear_of(const TensorMap& t, const std::string& prefix, Precision 
                      static_cast<int>(w.shape[0]), static_cast<int>(w.shape[1]), precision);
 }
 
+// query, key and value as one linear of 3x the width: their shared input is read (and, for
+// reduced precision, converted) once per row block instead of three times.
+PackedLinear fused_linear_of(const TensorMap& t, const std::vector<std::string>& prefixes,
+                             Precision precision) {
+  std::vector<float> weight, bias;
+  int out = 0;
+  int in = 0;
+  for (const auto& prefix : prefixes) {
+    const Tensor& w = tensor(t, prefix + ".weight");
+    const Tensor& b = tensor(t, prefix + ".bias");
+    weight.insert(weight.end(), w.data.begin(), w.data.end());
+    bias.insert(bias.end(), b.data.begin(), b.data.end());
+    out += static_cast<int>(w.shape[0]);
+    in = static_cast<int>(w.shape[1]);
+  }
+  return pack_linear(weight.data(), bias.data(), out, in, precision);
+}
+
 std::vector<PackedLinear> mlp_of(const TensorMap& t, const std::string& prefix,
                                  std::size_t linear_layers, Precision precision) {
   std::vector<PackedLinear> m;
@@ -58,10 +76,10 @@ void sigmoid_in_place(Isa isa, float* y, std::size_t n) {
 
 // Per-thread buffers of one tile, grown on first use and reused by later calls.
 struct FastNetwork::Scratch {
-  std::vector<float> a, b, k, v;
+  std::vector<float> a, b, qkv;
   void reserve(std::size_t hidden, std::size_t dim) {
     if (a.size() < hidden) a.resize(hidden), b.resize(hidden);
-    if (k.size() < dim) k.resize(dim), v.resize(dim);
+    if (qkv.size() < 3 * dim) qkv.resize(3 * dim);
   }
 };
 
@@ -77,8 +95,11 @@ FastNetwork::FastNetwork(const ModelConfig& config, const TensorMap& tensors, Pr
     throw Error(precision_name(precision) + " is not available on " + isa_name(isa) +
                 " for this CPU");
   }
+  // The geometry encoder's first layer reads raw positions, scales and angles (4 or so
+  // inputs): it stays float32; its wider layers see ReLU activations and take the precision.
   keypoint_encoder_ =
-      mlp_of(tensors, "kenc.encoder", config.keypoint_encoder.size() + 1, Precision::kFloat32);
+      mlp_of(tensors, "kenc.encoder", config.keypoint_encoder.size() + 1, precision);
+  keypoint_encoder_.front() = linear_of(tensors, "kenc.encoder.0", Precision::kFloat32);
   if (!config.descriptor_encoder.empty()) {
     descriptor_encoder_ =
         mlp_of(tensors, "denc.encoder", config.descriptor_encoder.size() + 1, precision);
@@ -90,9 +111,8 @@ FastNetwork::FastNetwork(const ModelConfig& config, const TensorMap& tensors, Pr
   for (int l = 0; l < config.attentional_layers; ++l) {
     const std::string p = "attn_proj.layers." + std::to_string(l);
     Layer t;
-    t.query = linear_of(tensors, p + ".attn.query", precision);
-    t.key = linear_of(tensors, p + ".attn.key", precision);
-    t.value = linear_of(tensors, p + ".attn.value", precision);
+    t.query_key_value = fused_linear_of(
+        tensors, {p + ".attn.query", p + ".attn.key", p + ".attn.value"}, precision);
     t.proj = linear_of(tensors, p + ".attn.proj", precision);
     t.ffn_in = linear_of(tensors, p + ".ffn.mlp.0", precision);
     t.ffn_out = linear_of(tensors, p + ".ffn.mlp.2", precision);
@@ -142,10 +162,14 @@ void FastNetwork::keys_values(std::size_t layer, const float* x, int rows, float
                               float* pool_max, float* pool_sum, float* pool_acc, Scratch& s) const {
   const Layer& t = layers_[layer];
   const int d = config_.descriptor_dim;
-  linear(isa_, t.query, x, rows, d, q, d, Activation::kNone);
-  linear(isa_, t.key, x, rows, d, s.k.data(), d, Activation::kNone);
-  linear(isa_, t.value, x, rows, d, s.v.data(), d, Activation::kNone);
-  RowSteps::pool(isa_, s.k.data(), s.v.data(), rows, d, pool_max, pool_sum, pool_acc);
+  float* qkv = s.qkv.data();
+  linear(isa_, t.query_key_value, x, rows, d, qkv, 3 * d, Activation::kNone);
+  for (int r = 0; r < rows; ++r) {
+    const float* row = qkv + static_cast<std::ptrdiff_t>(r) * 3 * d;
+    std::copy(row, row + d, q + static_cast<std::ptrdiff_t>(r) * d);
+  }
+  const float* keys = qkv + d;
+  RowSteps::pool(isa_, keys, keys + d, rows, d, 3 * d, pool_max, pool_sum, pool_acc);
 }
 
 // The rest of the layer: sigmoid(q) gates the pool, projection, residual, norm, feed-forward.
@@ -153,7 +177,7 @@ void FastNetwork::cross_boost(std::size_t layer, const float* pooled, const floa
                               float* x, Scratch& s) const {
   const Layer& t = layers_[layer];
   const int d = config_.descriptor_dim;
-  float* gated = s.k.data();
+  float* gated = s.qkv.data();
   RowSteps::gate(isa_, q, pooled, rows, d, gated);
   linear(isa_, t.proj, gated, rows, d, x, d, Activation::kNone, x, d);
   layer_norm(t.attn_norm, x, rows);

@@ -21,7 +21,8 @@ class FastNetwork {
 
   // `tensors` must already have been checked by the reference Network (names, shapes).
   // Reduced precision applies to the descriptor-width products (descriptor encoder,
-  // attention, feed-forward, final projection); the small geometry encoder stays float32.
+  // attention, feed-forward, final projection) and to the geometry encoder after its first
+  // layer, which reads the raw geometry and stays float32.
   FastNetwork(const ModelConfig& config, const TensorMap& tensors, Precision precision, Isa isa);
 
   // Row-major geometry n x keypoint_dim, descriptors n x descriptor_dim -> out n x output_dim.
@@ -36,7 +37,7 @@ class FastNetwork {
     std::vector<float> gamma, beta;
   };
   struct Layer {
-    PackedLinear query, key, value, proj, ffn_in, ffn_out;
+    PackedLinear query_key_value, proj, ffn_in, ffn_out;  // query_key_value: 3d outputs
     Norm attn_norm, ffn_norm;
   };
   struct Scratch;

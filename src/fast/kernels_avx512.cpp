@@ -29,11 +29,14 @@ constexpr __mmask16 kAll = 0xFFFF;
 __m512 max_ps(__m512 a, __m512 b) { return _mm512_maskz_max_ps(kAll, a, b); }
 __m512 to_float(__m512i v) { return _mm512_maskz_cvtepi32_ps(kAll, v); }
 __m512i to_int(__m512 v) { return _mm512_maskz_cvtps_epi32(kAll, v); }
-__m512i clamp_epi32(__m512i v, int lo, int hi) {
-  v = _mm512_maskz_max_epi32(kAll, v, _mm512_set1_epi32(lo));
-  return _mm512_maskz_min_epi32(kAll, v, _mm512_set1_epi32(hi));
+
+// int8_quantise() of 16 floats: round to nearest even, clamp to [-127, 127], + 128. The upper
+// clamp is the saturating narrowing; adding 128 to a byte in [-127, 127] flips its top bit.
+__m128i quantise(__m512 x, __m512 inverse) {
+  const __m512i q =
+      _mm512_maskz_max_epi32(kAll, to_int(_mm512_mul_ps(x, inverse)), _mm512_set1_epi32(-127));
+  return _mm_xor_si128(_mm512_maskz_cvtsepi32_epi8(kAll, q), _mm_set1_epi8(-128));
 }
-__m128i to_bytes(__m512i v) { return _mm512_maskz_cvtepi32_epi8(kAll, v); }  // truncating
 
 // One row block: the rows' x (and for bf16 / int8 their converted copy) and where y goes.
 struct Block {
@@ -152,11 +155,16 @@ struct Int8 {
 
   static void prepare(Block& b, int m) {
     const int in = b.w->in;
+    const int whole = in / kLanes * kLanes;  // full vectors load unmasked
     for (int r = 0; r < m; ++r) {
       const float* x = x_row(b, r);
       __m512 max_abs = _mm512_setzero_ps();
-      for (int k = 0; k < in; k += kLanes) {
-        max_abs = max_ps(max_abs, _mm512_abs_ps(_mm512_maskz_loadu_ps(lane_mask(in - k), x + k)));
+      for (int k = 0; k < whole; k += kLanes) {
+        max_abs = max_ps(max_abs, _mm512_abs_ps(_mm512_loadu_ps(x + k)));
+      }
+      if (whole < in) {
+        max_abs =
+            max_ps(max_abs, _mm512_abs_ps(_mm512_maskz_loadu_ps(lane_mask(in - whole), x + whole)));
       }
       alignas(64) float lanes[kLanes];
       _mm512_store_ps(lanes, max_abs);
@@ -166,11 +174,14 @@ struct Int8 {
       const __m512 inverse = _mm512_set1_ps(1.0F / scale);  // as int8_quantise()
       auto* dst = reinterpret_cast<std::uint8_t*>(b.packed +
                                                   static_cast<std::ptrdiff_t>(r) * b.packed_stride);
-      for (int k = 0; k < in; k += kLanes) {
-        const __m512 v = _mm512_maskz_loadu_ps(lane_mask(in - k), x + k);  // padding -> 128
-        __m512i q = clamp_epi32(to_int(_mm512_mul_ps(v, inverse)), -127, 127);
-        q = _mm512_add_epi32(q, _mm512_set1_epi32(128));
-        _mm_storeu_si128(reinterpret_cast<__m128i*>(dst + k), to_bytes(q));
+      for (int k = 0; k < whole; k += kLanes) {
+        _mm_storeu_si128(reinterpret_cast<__m128i*>(dst + k),
+                         quantise(_mm512_loadu_ps(x + k), inverse));
+      }
+      if (whole < in) {  // the padding quantises 0 -> 128
+        _mm_storeu_si128(
+            reinterpret_cast<__m128i*>(dst + whole),
+            quantise(_mm512_maskz_loadu_ps(lane_mask(in - whole), x + whole), inverse));
       }
     }
   }
