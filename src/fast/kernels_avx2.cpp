@@ -202,7 +202,10 @@ struct Int8 {
   // sum over the quad of u8 x * s8 w, added to acc per int32 lane.
   static __m256i dot(__m256i acc, __m256i x, __m256i w) {
     if constexpr (kVnni) {
-      return _mm256_dpbusd_avx_epi32(acc, x, w);
+      // In place through a tied operand: GCC 12 compiles _mm256_dpbusd_avx_epi32 in this loop
+      // with a move per accumulator per step (see dpbusd() in kernels_avx512.cpp).
+      asm("%{vex%} vpdpbusd %2, %1, %0" : "+x"(acc) : "x"(x), "x"(w));
+      return acc;
     } else {
       // Exact: sign-extended 16-bit (w0, w2) and (w1, w3) against (q0, q2) and (q1, q3); each
       // pair sum fits in int32 (vpmaddubsw would saturate).

@@ -30,6 +30,19 @@ __m512 max_ps(__m512 a, __m512 b) { return _mm512_maskz_max_ps(kAll, a, b); }
 __m512 to_float(__m512i v) { return _mm512_maskz_cvtepi32_ps(kAll, v); }
 __m512i to_int(__m512 v) { return _mm512_maskz_cvtps_epi32(kAll, v); }
 
+// acc += u8 quads of x . s8 quads of w, in place. GCC 12 compiles _mm512_dpbusd_epi32 (and
+// _mm512_dpbf16_ps) in a loop with a move per accumulator per step and spills (two moves per
+// product: the int8 microkernel ran at half speed); the tied "+v" operand keeps each
+// accumulator in its register.
+__m512i dpbusd(__m512i acc, __m512i x, __m512i w) {
+  asm("vpdpbusd %2, %1, %0" : "+v"(acc) : "v"(x), "v"(w));
+  return acc;
+}
+__m512 dpbf16(__m512 acc, __m512i x, __m512i w) {
+  asm("vdpbf16ps %2, %1, %0" : "+v"(acc) : "v"(x), "v"(w));
+  return acc;
+}
+
 // int8_quantise() of 16 floats: round to nearest even, clamp to [-127, 127], + 128. The upper
 // clamp is the saturating narrowing; adding 128 to a byte in [-127, 127] flips its top bit.
 __m128i quantise(__m512 x, __m512 inverse) {
@@ -134,15 +147,11 @@ struct Bf16 {
     const std::ptrdiff_t w_step = static_cast<std::ptrdiff_t>(w.out_padded) * 2;
     const int pairs = w.in_padded / 2;
     for (int kp = 0; kp < pairs; ++kp, wk += w_step) {
-      __m512bh wv[NV];
-      for (int j = 0; j < NV; ++j) {
-        wv[j] = reinterpret_cast<__m512bh>(_mm512_loadu_si512(wk + kVecBf16 * j));
-      }
+      __m512i wv[NV];
+      for (int j = 0; j < NV; ++j) wv[j] = _mm512_loadu_si512(wk + kVecBf16 * j);
       for (int i = 0; i < M; ++i) {
         const __m512i xv = _mm512_set1_epi32(b.packed[i * b.packed_stride + kp]);
-        for (int j = 0; j < NV; ++j) {
-          acc[i][j] = _mm512_dpbf16_ps(acc[i][j], reinterpret_cast<__m512bh>(xv), wv[j]);
-        }
+        for (int j = 0; j < NV; ++j) acc[i][j] = dpbf16(acc[i][j], xv, wv[j]);
       }
     }
     store<M, NV>(b, col, acc);
@@ -201,7 +210,7 @@ struct Int8 {
       for (int j = 0; j < NV; ++j) wv[j] = _mm512_loadu_si512(wk + kVecInt8 * j);
       for (int i = 0; i < M; ++i) {
         const __m512i xv = _mm512_set1_epi32(b.packed[i * b.packed_stride + kq]);
-        for (int j = 0; j < NV; ++j) acc[i][j] = _mm512_dpbusd_epi32(acc[i][j], xv, wv[j]);
+        for (int j = 0; j < NV; ++j) acc[i][j] = dpbusd(acc[i][j], xv, wv[j]);
       }
     }
     // (acc - 128 * column_sum) * scale_row * scale_w + bias, as in the generic kernel.
