@@ -7,6 +7,7 @@
 #include "featurebooster/featurebooster.hpp"
 #include "test_support.hpp"
 #include "torch_model.hpp"
+#include "training_data.hpp"
 #include "warm_start.hpp"
 
 namespace fb = featurebooster;
@@ -74,6 +75,37 @@ TEST(FastAp, PerfectAndReversedRankingsGiveKnownAp) {
   const auto none =
       fb::fastap(torch::tensor({{1.0, 2.0}}, torch::kFloat64), torch::tensor({{0, -1}}), 4.0);
   EXPECT_FALSE(none.valid.item<bool>());
+}
+
+TEST(FastAp, BothWaysAddsTheSecondImagesQueries) {
+  torch::manual_seed(6);
+  const torch::Tensor d = torch::rand({3, 5}, torch::kFloat64) * 4.0;
+  torch::Tensor labels = torch::zeros({3, 5}, torch::kLong);
+  labels[0][4] = 1;  // keypoint 4 of the second image: a positive of query 0 only
+  labels[2][1] = -1;
+  const auto one_way = fb::pair_fastap(d, labels, 4.0, 10, false);
+  EXPECT_TRUE(torch::equal(one_way.ap, fb::fastap(d, labels, 4.0).ap));
+  const auto both = fb::pair_fastap(d, labels, 4.0, 10, true);
+  ASSERT_EQ(both.ap.size(0), 8);
+  EXPECT_TRUE(torch::equal(both.ap.slice(0, 0, 3), one_way.ap));
+  // Second-image queries: only keypoint 4 has a positive (first-image keypoint 0).
+  const std::vector<bool> valid = {true, false, false, false, false, false, false, true};
+  for (int q = 0; q < 8; ++q) EXPECT_EQ(both.valid[q].item<bool>(), valid[q]) << q;
+  const torch::Tensor column = d.select(1, 4).unsqueeze(0);
+  EXPECT_NEAR(both.ap[7].item<double>(),
+              fb::fastap(column, torch::tensor({{1, 0, 0}}), 4.0).ap.item<double>(), 1e-12);
+}
+
+TEST(TrainingData, LabelsFollowTheReprojectionError) {
+  fb::RowMatrixXf first(3, 2), second(3, 2);
+  first << 0, 0, 10, 0, 20, 0;
+  second << 0, 0, 5, 0, 20, 0;
+  const Eigen::Matrix3d identity = Eigen::Matrix3d::Identity();
+  Eigen::MatrixXi paper(3, 3), no_band(3, 3);
+  paper << 1, -1, 0, -1, -1, -1, 0, -1, 1;  // errors 5, 10 and 15 px are ignored
+  no_band << 1, 0, 0, 0, 0, 0, 0, 0, 1;
+  EXPECT_EQ(fb::homography_labels(first, second, identity), paper);
+  EXPECT_EQ(fb::homography_labels(first, second, identity, 3.0, 3.0), no_band);
 }
 
 TEST(FastAp, HistogramsAreTheTriangularKernels) {

@@ -174,16 +174,6 @@ torch::Tensor labels_of(const Pair& p, double negative_px) {
   return torch::from_blob(const_cast<int*>(r.data()), {r.rows(), r.cols()}, torch::kInt32).clone();
 }
 
-// FastAP of every query of the first image against the second; with `symmetric`, also of every
-// query of the second against the first (mutual matches need both directions right).
-fb::FastApResult pair_ap(const torch::Tensor& d, const torch::Tensor& labels, double max_distance,
-                         int bins, bool symmetric) {
-  fb::FastApResult r = fb::fastap(d, labels, max_distance, bins);
-  if (!symmetric) return r;
-  const fb::FastApResult back = fb::fastap(d.t(), labels.t(), max_distance, bins);
-  return {torch::cat({r.ap, back.ap}), torch::cat({r.valid, back.valid})};
-}
-
 // Mean matching accuracy at 3 px with mutual nearest neighbours, as eval_hpatches measures it.
 double validation_mma3(const std::vector<Pair>& pairs, fb::TorchBooster& model, bool boosted) {
   torch::NoGradGuard no_grad;
@@ -322,13 +312,14 @@ void train(const TrainOptions& o) {
       const torch::Tensor labels = labels_of(p, o.negative_px);
       fb::FastApResult& original = originals[index];  // fixed: computed once per pair
       if (!original.ap.defined()) {
-        original = pair_ap(distances(p.first.descriptors, p.second.descriptors, input_binary),
-                           labels, input_binary ? c.descriptor_dim : 4.0, o.bins, o.symmetric);
+        original =
+            fb::pair_fastap(distances(p.first.descriptors, p.second.descriptors, input_binary),
+                            labels, input_binary ? c.descriptor_dim : 4.0, o.bins, o.symmetric);
       }
       const torch::Tensor a = model->forward(p.first.geometry, p.first.descriptors);
       const torch::Tensor bb = model->forward(p.second.geometry, p.second.descriptors);
-      const auto boosted = pair_ap(distances(a, bb, binary), labels, binary ? c.output_dim : 4.0,
-                                   o.bins, o.symmetric);
+      const auto boosted = fb::pair_fastap(distances(a, bb, binary), labels,
+                                           binary ? c.output_dim : 4.0, o.bins, o.symmetric);
       const torch::Tensor loss = fb::booster_loss(boosted, original, o.lambda) / o.batch_size;
       loss.backward();
       step_loss += loss.item<double>();

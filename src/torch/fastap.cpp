@@ -32,6 +32,14 @@ FastApResult fastap(const torch::Tensor& distances, const torch::Tensor& labels,
   return r;
 }
 
+FastApResult pair_fastap(const torch::Tensor& distances, const torch::Tensor& labels,
+                         double max_distance, int64_t bins, bool both_ways) {
+  FastApResult r = fastap(distances, labels, max_distance, bins);
+  if (!both_ways) return r;
+  const FastApResult back = fastap(distances.t(), labels.t(), max_distance, bins);
+  return {torch::cat({r.ap, back.ap}), torch::cat({r.valid, back.valid})};
+}
+
 torch::Tensor float_distances(const torch::Tensor& a, const torch::Tensor& b) {
   return (2.0 - 2.0 * torch::matmul(a, b.t())).clamp_min(0.0);
 }

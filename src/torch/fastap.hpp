@@ -15,6 +15,11 @@ struct FastApResult {
 FastApResult fastap(const torch::Tensor& distances, const torch::Tensor& labels,
                     double max_distance, int64_t bins = 10);
 
+// The FastAP of a pair's queries: those of the first image against the second and, with
+// `both_ways`, then those of the second against the first (a mutual match needs both right).
+FastApResult pair_fastap(const torch::Tensor& distances, const torch::Tensor& labels,
+                         double max_distance, int64_t bins, bool both_ways);
+
 // Float descriptors (unit rows): 2 - 2 a.b, in [0, 4].
 torch::Tensor float_distances(const torch::Tensor& a, const torch::Tensor& b);
 // Binary descriptors from tanh outputs: signs in the forward pass, the tanh gradient in the
