@@ -45,7 +45,8 @@ struct TrainOptions {
   double clip_grad_norm = 0.0;  // > 0: gradients rescaled to at most this norm per step
   unsigned seed = 0;
   bool resume = false;
-  std::string init = "raw";    // raw: raw_descriptor_start(); random: random_weights()
+  // raw: raw_descriptor_start(); random: random_weights(); a .safetensors path: fine-tune it
+  std::string init = "raw";
   std::string sequences_path;  // set: write the held-out images as HPatches sequences, exit
 };
 
@@ -266,10 +267,16 @@ void train(const TrainOptions& o) {
             << " validation pairs\n";
 
   fb::TorchBooster model(c);
-  if (o.init != "raw" && o.init != "random") throw fb::Error("--init is raw or random");
-  model->import_tensors(o.init == "raw"
-                            ? fb::raw_descriptor_start(c, o.seed, descriptor_sample(train_pairs))
-                            : fb::random_weights(c, o.seed));
+  if (o.init == "raw") {
+    model->import_tensors(fb::raw_descriptor_start(c, o.seed, descriptor_sample(train_pairs)));
+  } else if (o.init == "random") {
+    model->import_tensors(fb::random_weights(c, o.seed));
+  } else if (fs::path(o.init).extension() == ".safetensors") {
+    model->import_tensors(fb::read_safetensors(o.init).tensors);  // shapes checked there
+  } else {
+    throw fb::Error("--init is raw, random or a .safetensors model to fine-tune, not '" + o.init +
+                    "'");
+  }
   torch::optim::AdamW optimiser(model->parameters(), torch::optim::AdamWOptions(o.lr));
   int start = 0;
   // The checkpoint with the best validation MMA@3 so far, kept as WORK/best.safetensors.
@@ -410,7 +417,8 @@ int main(int argc, char** argv) {
   app.add_option("--stop_at_step", o.stop_at_step,
                  "Stop (with a checkpoint) at this step; --resume continues the same schedule");
   app.add_option("--init", o.init,
-                 "Start: raw (the raw descriptor, see warm_start.hpp) or random weights")
+                 "Start: raw (the raw descriptor, see warm_start.hpp), random weights, or a "
+                 ".safetensors model of the same configuration to fine-tune")
       ->capture_default_str();
   app.add_option("--write_sequences", o.sequences_path,
                  "Write the held-out images as HPatches sequences here and exit");
