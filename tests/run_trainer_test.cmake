@@ -23,3 +23,17 @@ foreach(other b c)
     message(FATAL_ERROR "run ${other} differs from run a")
   endif()
 endforeach()
+
+# --init M.safetensors starts from a trained model: with no steps, it comes out unchanged.
+train(d 0 --init ${WORK_DIR}/a.safetensors)
+file(SHA256 ${WORK_DIR}/a.safetensors want)
+file(SHA256 ${WORK_DIR}/d.safetensors got)
+if(NOT want STREQUAL got)
+  message(FATAL_ERROR "--init a.safetensors with 0 steps changed the weights")
+endif()
+execute_process(COMMAND ${TRAIN} ${common} --work_path ${WORK_DIR}/e --steps 1
+                        --output_path ${WORK_DIR}/e.safetensors --init bogus
+                RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE out)
+if(rc EQUAL 0 OR NOT out MATCHES "--init is raw, random or a .safetensors model")
+  message(FATAL_ERROR "--init bogus: expected a clear error, got (${rc}) ${out}")
+endif()
