@@ -30,10 +30,10 @@ __m512 max_ps(__m512 a, __m512 b) { return _mm512_maskz_max_ps(kAll, a, b); }
 __m512 to_float(__m512i v) { return _mm512_maskz_cvtepi32_ps(kAll, v); }
 __m512i to_int(__m512 v) { return _mm512_maskz_cvtps_epi32(kAll, v); }
 
-// acc += u8 quads of x . s8 quads of w, in place. GCC 12 compiles _mm512_dpbusd_epi32 (and
-// _mm512_dpbf16_ps) in a loop with a move per accumulator per step and spills (two moves per
-// product: the int8 microkernel ran at half speed); the tied "+v" operand keeps each
-// accumulator in its register.
+// acc += u8 quads of x . s8 quads of w (dpbf16: bf16 pairs), in place. In the microkernel loop
+// GCC 12 gave _mm512_dpbusd_epi32 two register moves per accumulator per step and a spill,
+// which cost the int8 boost 15-20 %; the tied "+v" operand keeps each accumulator in its
+// register. The bf16 product is written the same way (no measured change, no moves either).
 __m512i dpbusd(__m512i acc, __m512i x, __m512i w) {
   asm("vpdpbusd %2, %1, %0" : "+v"(acc) : "v"(x), "v"(w));
   return acc;
