@@ -108,6 +108,15 @@ TEST(TrainingData, LabelsFollowTheReprojectionError) {
   EXPECT_EQ(fb::homography_labels(first, second, identity, 3.0, 3.0), no_band);
 }
 
+TEST(FastAp, UnmatchedPenaltyPushesKeypointsWithoutCorrespondence) {
+  const torch::Tensor d = torch::tensor({{0.1, 0.4, 0.9}, {0.2, 0.7, 0.6}}, torch::kFloat64);
+  const torch::Tensor labels = torch::tensor({{1, 0, 0}, {0, 0, 0}});
+  // Row 1 alone: max(0, 0.5 - 0.2). Both ways adds columns 1 and 2: 0.5 - 0.4 and nothing.
+  EXPECT_NEAR(fb::unmatched_penalty(d, labels, 0.5, false).item<double>(), 0.3, 1e-12);
+  EXPECT_NEAR(fb::unmatched_penalty(d, labels, 0.5, true).item<double>(), 0.4 / 3.0, 1e-12);
+  EXPECT_EQ(fb::unmatched_penalty(d, torch::ones({2, 3}), 0.5, true).item<double>(), 0.0);
+}
+
 TEST(FastAp, HistogramsAreTheTriangularKernels) {
   // The definition: every distance weighted by each bin's triangular kernel (the paper's 10
   // bins, and the 40 that the shipped SIFT models train with).

@@ -43,6 +43,7 @@ struct TrainOptions {
   double negative_px = 15.0;    // the paper's: errors between 3 px and this are ignored
   bool symmetric = false;       // queries from both images of a pair, not only the first
   double clip_grad_norm = 0.0;  // > 0: gradients rescaled to at most this norm per step
+  double unmatched_weight = 0.0, unmatched_margin = 0.5;  // see unmatched_penalty()
   unsigned seed = 0;
   bool resume = false;
   // raw: raw_descriptor_start(); random: random_weights(); a .safetensors path: fine-tune it
@@ -325,9 +326,15 @@ void train(const TrainOptions& o) {
       }
       const torch::Tensor a = model->forward(p.first.geometry, p.first.descriptors);
       const torch::Tensor bb = model->forward(p.second.geometry, p.second.descriptors);
-      const auto boosted = fb::pair_fastap(distances(a, bb, binary), labels,
-                                           binary ? c.output_dim : 4.0, o.bins, o.symmetric);
-      const torch::Tensor loss = fb::booster_loss(boosted, original, o.lambda) / o.batch_size;
+      const torch::Tensor d = distances(a, bb, binary);
+      const auto boosted =
+          fb::pair_fastap(d, labels, binary ? c.output_dim : 4.0, o.bins, o.symmetric);
+      torch::Tensor loss = fb::booster_loss(boosted, original, o.lambda);
+      if (o.unmatched_weight > 0.0) {
+        loss = loss + o.unmatched_weight *
+                          fb::unmatched_penalty(d, labels, o.unmatched_margin, o.symmetric);
+      }
+      loss = loss / o.batch_size;
       loss.backward();
       step_loss += loss.item<double>();
     }
@@ -401,6 +408,15 @@ int main(int argc, char** argv) {
                "Queries from both images of each pair (default: the first image's, as the paper)");
   app.add_option("--clip_grad_norm", o.clip_grad_norm,
                  "Rescale each step's gradient to at most this norm (0: no clipping)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--unmatched_weight", o.unmatched_weight,
+                 "Weight of the term pushing keypoints without a correspondence away from their "
+                 "nearest neighbour (0: off, the paper's loss)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--unmatched_margin", o.unmatched_margin,
+                 "Distance below which that term pushes (float: 2 - 2 d.d'; binary: bits)")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
   app.add_option("--pairs_per_image", o.pairs_per_image, "Warped pairs made from each image")

@@ -40,6 +40,21 @@ FastApResult pair_fastap(const torch::Tensor& distances, const torch::Tensor& la
   return {torch::cat({r.ap, back.ap}), torch::cat({r.valid, back.valid})};
 }
 
+torch::Tensor unmatched_penalty(const torch::Tensor& distances, const torch::Tensor& labels,
+                                double margin, bool both_ways) {
+  const auto one_way = [margin](const torch::Tensor& d, const torch::Tensor& l) {
+    const torch::Tensor alone = ((l == 1).sum(1) == 0).to(d.dtype());
+    return std::make_pair((torch::relu(margin - std::get<0>(d.min(1))) * alone).sum(), alone.sum());
+  };
+  auto [sum, count] = one_way(distances, labels);
+  if (both_ways) {
+    const auto [back_sum, back_count] = one_way(distances.t(), labels.t());
+    sum = sum + back_sum;
+    count = count + back_count;
+  }
+  return sum / count.clamp_min(1.0);
+}
+
 torch::Tensor float_distances(const torch::Tensor& a, const torch::Tensor& b) {
   return (2.0 - 2.0 * torch::matmul(a, b.t())).clamp_min(0.0);
 }

@@ -20,6 +20,12 @@ FastApResult fastap(const torch::Tensor& distances, const torch::Tensor& labels,
 FastApResult pair_fastap(const torch::Tensor& distances, const torch::Tensor& labels,
                          double max_distance, int64_t bins, bool both_ways);
 
+// Keypoints without any correspondence (no positive in their row; with `both_ways` also the
+// columns) make the false mutual matches, and FastAP never sees them: mean over them of
+// max(0, margin - their nearest distance), 0 when there are none.
+torch::Tensor unmatched_penalty(const torch::Tensor& distances, const torch::Tensor& labels,
+                                double margin, bool both_ways);
+
 // Float descriptors (unit rows): 2 - 2 a.b, in [0, 4].
 torch::Tensor float_distances(const torch::Tensor& a, const torch::Tensor& b);
 // Binary descriptors from tanh outputs: signs in the forward pass, the tanh gradient in the
