@@ -98,7 +98,8 @@ void RowSteps::pool(Isa isa, const float* k, const float* v, int rows, int d, in
     for (int c = 0; c < d; ++c) largest[c] = std::max(largest[c], k[at(r, c)]);
   std::fill(sum, sum + d, 0.0F);
   std::fill(acc, acc + d, 0.0F);
-  std::vector<float> e(static_cast<std::size_t>(d));
+  thread_local std::vector<float> e;  // one row of e^(k - largest), reused across calls
+  e.resize(static_cast<std::size_t>(d));
   for (int r = 0; r < rows; ++r) {
     for (int c = 0; c < d; ++c) e[c] = k[at(r, c)] - largest[c];
     exp_in_place(isa, e.data(), e.size());

@@ -41,11 +41,12 @@ PackedLinear fused_linear_of(const TensorMap& t, const std::vector<std::string>&
   return pack_linear(weight.data(), bias.data(), out, in, precision);
 }
 
+// `first` is the first layer's precision, `precision` the others'.
 std::vector<PackedLinear> mlp_of(const TensorMap& t, const std::string& prefix,
-                                 std::size_t linear_layers, Precision precision) {
+                                 std::size_t linear_layers, Precision first, Precision precision) {
   std::vector<PackedLinear> m;
   for (std::size_t i = 0; i < linear_layers; ++i)
-    m.push_back(linear_of(t, prefix + "." + std::to_string(2 * i), precision));
+    m.push_back(linear_of(t, prefix + "." + std::to_string(2 * i), i == 0 ? first : precision));
   return m;
 }
 
@@ -97,12 +98,11 @@ FastNetwork::FastNetwork(const ModelConfig& config, const TensorMap& tensors, Pr
   }
   // The geometry encoder's first layer reads raw positions, scales and angles (4 or so
   // inputs): it stays float32; its wider layers see ReLU activations and take the precision.
-  keypoint_encoder_ =
-      mlp_of(tensors, "kenc.encoder", config.keypoint_encoder.size() + 1, precision);
-  keypoint_encoder_.front() = linear_of(tensors, "kenc.encoder.0", Precision::kFloat32);
+  keypoint_encoder_ = mlp_of(tensors, "kenc.encoder", config.keypoint_encoder.size() + 1,
+                             Precision::kFloat32, precision);
   if (!config.descriptor_encoder.empty()) {
     descriptor_encoder_ =
-        mlp_of(tensors, "denc.encoder", config.descriptor_encoder.size() + 1, precision);
+        mlp_of(tensors, "denc.encoder", config.descriptor_encoder.size() + 1, precision, precision);
   }
   const auto norm = [&](const std::string& prefix) {
     return Norm{tensor(tensors, prefix + ".weight").data, tensor(tensors, prefix + ".bias").data};
