@@ -1,6 +1,7 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <chrono>
 #include <stdexcept>
 #include <thread>
 #include <vector>
@@ -55,14 +56,18 @@ TEST(ParallelFor, NestedAndConcurrentCallsFinish) {
 }
 
 TEST(ParallelFor, RethrowsTheFirstErrorAndStopsHandingOutWork) {
+  // Every other index takes a while: a process's first throw can take longer than running
+  // thousands of empty indices, so without the wait the helper may finish them all first.
+  constexpr int kIndices = 10000;
   std::atomic<int> calls{0};
-  EXPECT_THROW(parallel_for(100000, 2,
+  EXPECT_THROW(parallel_for(kIndices, 2,
                             [&](std::size_t i) {
                               ++calls;
                               if (i == 3) throw std::runtime_error("index 3");
+                              std::this_thread::sleep_for(std::chrono::microseconds(100));
                             }),
                std::runtime_error);
-  EXPECT_LT(calls.load(), 100000);
+  EXPECT_LT(calls.load(), kIndices / 2);
   // The pool still works afterwards.
   EXPECT_EQ(counts_of(10, 2), std::vector<int>(10, 1));
 }
