@@ -37,3 +37,15 @@ execute_process(COMMAND ${TRAIN} ${common} --work_path ${WORK_DIR}/e --steps 1
 if(rc EQUAL 0 OR NOT out MATCHES "--init is raw, random or a .safetensors model")
   message(FATAL_ERROR "--init bogus: expected a clear error, got (${rc}) ${out}")
 endif()
+
+# A work folder's cached warps belong to their seed: another seed must not reuse them.
+list(FIND common --seed at)
+math(EXPR value_at "${at} + 1")
+set(reseeded ${common})
+list(REMOVE_AT reseeded ${at} ${value_at})
+execute_process(COMMAND ${TRAIN} ${reseeded} --work_path ${WORK_DIR}/a --steps 1 --seed 6
+                        --output_path ${WORK_DIR}/f.safetensors
+                RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE out)
+if(rc EQUAL 0 OR NOT out MATCHES "was made with .*use another --work_path")
+  message(FATAL_ERROR "another seed on a cached work folder: expected a clear error, got (${rc}) ${out}")
+endif()

@@ -94,11 +94,36 @@ View sift_view(const fb::ColmapDatabase& db, const fb::ColmapImage& im) {
   return v;
 }
 
+// The cached warps are reused by name while their homographies are drawn again from the seed,
+// and the SIFT database keeps its feature count (ORB features are extracted every run): a cache
+// made with other settings would pair images with the wrong homographies, so it is refused.
+void check_or_record_cache(const fs::path& dir, int pairs_per_image, const TrainOptions& o,
+                           const fb::ModelConfig& c) {
+  nlohmann::json want = {{"seed", o.seed}, {"pairs_per_image", pairs_per_image}};
+  if (c.feature != "orb") want["max_num_features"] = o.max_num_features;  // ORB: not cached
+  const fs::path record = dir / "made_with.json";
+  if (fs::exists(record)) {
+    const nlohmann::json had = nlohmann::json::parse(std::ifstream(record));
+    if (had != want) {
+      throw fb::Error("'" + dir.string() + "' was made with " + had.dump() +
+                      ", this run asks for " + want.dump() +
+                      ": use another --work_path, or delete that folder");
+    }
+    return;
+  }
+  if (fs::exists(dir) && !fs::is_empty(dir)) {
+    throw fb::Error("'" + dir.string() + "' has no made_with.json (made by an older trainer?): " +
+                    "delete it, or write " + want.dump() + " there if it was made so");
+  }
+  fs::create_directories(dir);
+  write_json_file(record.string(), want);
+}
+
 // Makes (or reuses) the warped pairs and their features: WORK/data/NAME_k_{a,b}.png, H files.
 std::vector<Pair> prepare(const std::vector<fs::path>& images, int pairs_per_image,
                           const std::string& tag, const TrainOptions& o, const fb::ModelConfig& c) {
   const fs::path dir = fs::path(o.work_path) / ("data-" + tag);
-  fs::create_directories(dir);
+  check_or_record_cache(dir, pairs_per_image, o, c);
   std::mt19937 rng(o.seed + (tag == "val" ? 7919U : 0U));
   std::vector<std::pair<std::string, Eigen::Matrix3d>> made;
   for (const auto& path : images) {
