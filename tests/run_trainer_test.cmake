@@ -49,3 +49,20 @@ execute_process(COMMAND ${TRAIN} ${reseeded} --work_path ${WORK_DIR}/a --steps 1
 if(rc EQUAL 0 OR NOT out MATCHES "was made with .*use another --work_path")
   message(FATAL_ERROR "another seed on a cached work folder: expected a clear error, got (${rc}) ${out}")
 endif()
+
+# SIFT adds its COLMAP database to the cache: another feature count must not reuse it.
+find_program(COLMAP colmap)
+if(COLMAP)
+  set(sift --image_path ${IMAGES} --model_config SIFT+Boost-F --pairs_per_image 1 --steps 0
+           --num_threads 1 --seed 5 --work_path ${WORK_DIR}/g --output_path ${WORK_DIR}/g.safetensors)
+  execute_process(COMMAND ${TRAIN} ${sift} --max_num_features 300
+                  RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE out)
+  if(NOT rc EQUAL 0)
+    message(FATAL_ERROR "SIFT trainer run failed (${rc}) ${out}")
+  endif()
+  execute_process(COMMAND ${TRAIN} ${sift} --max_num_features 400
+                  RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE out)
+  if(rc EQUAL 0 OR NOT out MATCHES "sift_max_num_features.:300.*use another --work_path")
+    message(FATAL_ERROR "another SIFT feature count: expected a clear error, got (${rc}) ${out}")
+  endif()
+endif()

@@ -40,7 +40,8 @@ struct TrainOptions {
   int bins = 10;         // FastAP histogram bins (the paper's 10)
   int stop_at_step = 0;  // 0: run to --steps
   double lr = 1e-3, lambda = 10.0, validation_fraction = 0.1;
-  double negative_px = 15.0;    // the paper's: errors between 3 px and this are ignored
+  double positive_px = 3.0;     // the paper's: a reprojection error below this is a positive
+  double negative_px = 15.0;    // the paper's: errors between the two are ignored
   bool symmetric = false;       // queries from both images of a pair, not only the first
   double clip_grad_norm = 0.0;  // > 0: gradients rescaled to at most this norm per step
   double unmatched_weight = 0.0, unmatched_margin = 0.5;  // see unmatched_penalty()
@@ -94,36 +95,56 @@ View sift_view(const fb::ColmapDatabase& db, const fb::ColmapImage& im) {
   return v;
 }
 
-// The cached warps are reused by name while their homographies are drawn again from the seed,
-// and the SIFT database keeps its feature count (ORB features are extracted every run): a cache
-// made with other settings would pair images with the wrong homographies, so it is refused.
-void check_or_record_cache(const fs::path& dir, int pairs_per_image, const TrainOptions& o,
-                           const fb::ModelConfig& c) {
-  nlohmann::json want = {{"seed", o.seed}, {"pairs_per_image", pairs_per_image}};
-  if (c.feature != "orb") want["max_num_features"] = o.max_num_features;  // ORB: not cached
-  const fs::path record = dir / "made_with.json";
+// The cached warps are reused by name while their homographies are drawn again from the seed:
+// a cache made with another seed or pair count would pair images with the wrong homographies,
+// so it is refused. ORB reads the same images; SIFT adds its database and feature count.
+constexpr const char* kCacheRecord = "made_with.json";
+
+void refuse_unless_same(const fs::path& dir, const nlohmann::json& had,
+                        const nlohmann::json& want) {
+  if (had == want) return;
+  throw fb::Error("'" + dir.string() + "' was made with " + had.dump() + ", this run asks for " +
+                  want.dump() + ": use another --work_path, or delete that folder");
+}
+
+void check_or_record_images(const fs::path& dir, int pairs_per_image, unsigned seed) {
+  const nlohmann::json want = {{"seed", seed}, {"pairs_per_image", pairs_per_image}};
+  const fs::path record = dir / kCacheRecord;
   if (fs::exists(record)) {
-    const nlohmann::json had = nlohmann::json::parse(std::ifstream(record));
-    if (had != want) {
-      throw fb::Error("'" + dir.string() + "' was made with " + had.dump() +
-                      ", this run asks for " + want.dump() +
-                      ": use another --work_path, or delete that folder");
-    }
+    nlohmann::json had = nlohmann::json::parse(std::ifstream(record));
+    had.erase("sift_max_num_features");
+    refuse_unless_same(dir, had, want);
     return;
   }
   if (fs::exists(dir) && !fs::is_empty(dir)) {
-    throw fb::Error("'" + dir.string() + "' has no made_with.json (made by an older trainer?): " +
-                    "delete it, or write " + want.dump() + " there if it was made so");
+    throw fb::Error("'" + dir.string() + "' has no " + kCacheRecord +
+                    " (made by an older trainer?): delete it, or write " + want.dump() +
+                    " there if it was made so");
   }
   fs::create_directories(dir);
   write_json_file(record.string(), want);
+}
+
+// The SIFT database of a cache, checked against (or, when just made, recorded with) its
+// feature count.
+void check_or_record_sift_features(const fs::path& dir, int max_num_features, bool made_now) {
+  const fs::path record = dir / kCacheRecord;
+  nlohmann::json had = nlohmann::json::parse(std::ifstream(record));
+  if (made_now) {
+    had["sift_max_num_features"] = max_num_features;
+    write_json_file(record.string(), had);
+    return;
+  }
+  nlohmann::json want = had;
+  want["sift_max_num_features"] = max_num_features;
+  refuse_unless_same(dir, had, want);
 }
 
 // Makes (or reuses) the warped pairs and their features: WORK/data/NAME_k_{a,b}.png, H files.
 std::vector<Pair> prepare(const std::vector<fs::path>& images, int pairs_per_image,
                           const std::string& tag, const TrainOptions& o, const fb::ModelConfig& c) {
   const fs::path dir = fs::path(o.work_path) / ("data-" + tag);
-  check_or_record_cache(dir, pairs_per_image, o, c);
+  check_or_record_images(dir, pairs_per_image, o.seed);
   std::mt19937 rng(o.seed + (tag == "val" ? 7919U : 0U));
   std::vector<std::pair<std::string, Eigen::Matrix3d>> made;
   for (const auto& path : images) {
@@ -164,7 +185,10 @@ std::vector<Pair> prepare(const std::vector<fs::path>& images, int pairs_per_ima
                 "--SiftExtraction.use_gpu", "0", "--SiftExtraction.max_num_features",
                 std::to_string(o.max_num_features), "--SiftExtraction.first_octave", "0",
                 "--SiftExtraction.peak_threshold", "0.01"});
+    check_or_record_sift_features(dir, o.max_num_features, true);
     fs::rename(db_path + ".tmp", db_path);
+  } else {
+    check_or_record_sift_features(dir, o.max_num_features, false);
   }
   const fb::ColmapDatabase db(db_path, fb::ColmapDatabase::Mode::kReadOnly);
   std::map<std::string, fb::ColmapImage> by_name;
@@ -194,9 +218,9 @@ torch::Tensor distances(const torch::Tensor& a, const torch::Tensor& b, bool bin
   return binary ? fb::binary_distances(a, b) : fb::float_distances(a, b);
 }
 
-torch::Tensor labels_of(const Pair& p, double negative_px) {
-  const Eigen::MatrixXi l =
-      fb::homography_labels(p.first.keypoints, p.second.keypoints, p.homography, 3.0, negative_px);
+torch::Tensor labels_of(const Pair& p, double positive_px, double negative_px) {
+  const Eigen::MatrixXi l = fb::homography_labels(p.first.keypoints, p.second.keypoints,
+                                                  p.homography, positive_px, negative_px);
   const Eigen::Matrix<int, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> r = l;
   return torch::from_blob(const_cast<int*>(r.data()), {r.rows(), r.cols()}, torch::kInt32).clone();
 }
@@ -342,7 +366,7 @@ void train(const TrainOptions& o) {
     for (int b = 0; b < o.batch_size; ++b) {
       const std::size_t index = any(pick);
       const Pair& p = train_pairs[index];
-      const torch::Tensor labels = labels_of(p, o.negative_px);
+      const torch::Tensor labels = labels_of(p, o.positive_px, o.negative_px);
       fb::FastApResult& original = originals[index];  // fixed: computed once per pair
       if (!original.ap.defined()) {
         original =
@@ -424,11 +448,15 @@ int main(int argc, char** argv) {
   app.add_option("--bins", o.bins, "FastAP histogram bins")
       ->capture_default_str()
       ->check(CLI::Range(2, 1000));
-  app.add_option("--negative_px", o.negative_px,
-                 "Reprojection error (px) above which a keypoint pair is a negative; between 3 px "
-                 "and this it is ignored")
+  app.add_option("--positive_px", o.positive_px,
+                 "Reprojection error (px) below which a keypoint pair is a positive")
       ->capture_default_str()
-      ->check(CLI::Range(3.0, 1000.0));
+      ->check(CLI::Range(0.5, 1000.0));
+  app.add_option("--negative_px", o.negative_px,
+                 "Reprojection error (px) above which a keypoint pair is a negative; between "
+                 "--positive_px and this it is ignored")
+      ->capture_default_str()
+      ->check(CLI::Range(0.5, 1000.0));
   app.add_flag("--symmetric", o.symmetric,
                "Queries from both images of each pair (default: the first image's, as the paper)");
   app.add_option("--clip_grad_norm", o.clip_grad_norm,
@@ -466,6 +494,8 @@ int main(int argc, char** argv) {
   app.add_flag("--resume", o.resume, "Continue from WORK/checkpoint.safetensors");
   try {
     app.parse(argc, argv);
+    if (o.negative_px < o.positive_px)
+      throw fb::Error("--negative_px must be at least --positive_px");
     if (o.sequences_path.empty()) {
       train(o);
     } else {
