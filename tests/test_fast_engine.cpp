@@ -148,6 +148,28 @@ TEST(FastEngine, ExpIsAccurateOnEveryIsa) {
   }
 }
 
+// Both branches (|y| below 1e-3, where 1 - 2 / (e^2|y| + 1) cancels, and above), both signs,
+// signed zeros, saturation, and a length that leaves a masked tail on every vector width.
+TEST(FastEngine, TanhIsAccurateOnEveryIsa) {
+  std::vector<float> x = {0.0F, -0.0F, 1e-30F, -1e-30F, 9.9e-4F, -1e-3F, 50.0F, -200.0F};
+  for (float v = -12.0F; v <= 12.0F; v += 0.00731F) x.push_back(v);
+  for (float v = 1e-7F; v < 0.1F; v *= 1.37F) x.push_back(-v);
+  ASSERT_NE(x.size() % 16, 0U);
+  for (fast::Isa isa : isas()) {
+    std::vector<float> y = x;
+    y.push_back(7.0F);  // past the end: must stay untouched
+    fast::RowSteps::tanh(isa, y.data(), x.size());
+    EXPECT_EQ(y.back(), 7.0F) << fast::isa_name(isa);
+    for (std::size_t i = 0; i < x.size(); ++i) {
+      const double want = std::tanh(static_cast<double>(x[i]));
+      // Absolutely within a few float steps of 1; below 1e-3 the series is relatively exact.
+      const double tolerance = std::abs(x[i]) < 1e-3F ? 1e-6 * std::abs(want) : 2e-7;
+      ASSERT_NEAR(y[i], want, tolerance) << "x = " << x[i] << " on " << fast::isa_name(isa);
+      ASSERT_EQ(std::signbit(y[i]), std::signbit(x[i])) << "x = " << x[i];
+    }
+  }
+}
+
 // Widths that are not a multiple of the vector length exercise the masked tails.
 TEST(FastEngine, RowStepsMatchTheirFormulasOnEveryIsa) {
   constexpr int kRowCount = 5;

@@ -137,4 +137,23 @@ void RowSteps::gate(Isa isa, const float* q, const float* pooled, int rows, int 
     for (int c = 0; c < d; ++c) out[r * d + c] = pooled[c] / (1.0F + out[r * d + c]);
 }
 
+void RowSteps::tanh(Isa isa, float* y, std::size_t n) {
+  switch (isa) {
+    case Isa::kAvx512:
+      detail::tanh_avx512(y, n);
+      return;
+    case Isa::kAvx2:
+      detail::tanh_avx2(y, n);
+      return;
+    case Isa::kGeneric:
+      break;
+  }
+  for (std::size_t i = 0; i < n; ++i) {
+    const float a = std::abs(y[i]);
+    const float t =
+        a < 1e-3F ? a - a * a * a * (1.0F / 3.0F) : 1.0F - 2.0F / (exp_scalar(2.0F * a) + 1.0F);
+    y[i] = std::copysign(t, y[i]);
+  }
+}
+
 }  // namespace featurebooster::fast

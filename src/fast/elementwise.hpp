@@ -26,6 +26,9 @@ struct RowSteps {
   static void l2_normalize(float* x, int rows, int d);
   // out = sigmoid(q) * pooled, pooled broadcast over the rows.
   static void gate(Isa isa, const float* q, const float* pooled, int rows, int d, float* out);
+  // tanh of n floats in place: 1 - 2 / (e^2|y| + 1) with y's sign, and |y| - |y|^3 / 3 below
+  // 1e-3 where that cancels.
+  static void tanh(Isa isa, float* y, std::size_t n);
 };
 
 namespace detail {
@@ -39,6 +42,8 @@ void pool_avx512(const float* k, const float* v, int rows, int d, int stride, fl
                  float* sum, float* acc);
 void gate_avx2(const float* q, const float* pooled, int rows, int d, float* out);
 void gate_avx512(const float* q, const float* pooled, int rows, int d, float* out);
+void tanh_avx2(float* y, std::size_t n);
+void tanh_avx512(float* y, std::size_t n);
 }  // namespace detail
 
 }  // namespace featurebooster::fast

@@ -1,6 +1,7 @@
 // Compiled with -mavx2 -mfma; called only when the CPU has them.
 #include <immintrin.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <limits>
@@ -28,6 +29,13 @@ __m256 exp8(__m256 v) {
   const __m256i e =
       _mm256_slli_epi32(_mm256_add_epi32(_mm256_cvtps_epi32(n), _mm256_set1_epi32(127)), 23);
   return _mm256_mul_ps(p, _mm256_castsi256_ps(e));
+}
+
+// 1 / x for x >= 1 (tanh's 1 + e^2|y|; the gate divides, to stay with the reference): the 12-bit
+// estimate and one Newton step, within a few ulps of the division and several times its throughput.
+__m256 reciprocal(__m256 x) {
+  const __m256 r = _mm256_rcp_ps(x);
+  return _mm256_mul_ps(r, _mm256_fnmadd_ps(x, r, _mm256_set1_ps(2.0F)));
 }
 
 // Lanes [0, n) on: maskload reads zeros and maskstore skips the others.
@@ -110,6 +118,24 @@ void gate_avx2(const float* q, const float* pooled, int rows, int d, float* out)
       _mm256_maskstore_ps(out + i, m,
                           _mm256_div_ps(_mm256_maskload_ps(pooled + c, m), _mm256_add_ps(one, e)));
     }
+  }
+}
+
+void tanh_avx2(float* y, std::size_t n) {
+  const __m256 one = _mm256_set1_ps(1.0F);
+  const __m256 sign = _mm256_set1_ps(-0.0F);
+  for (std::size_t i = 0; i < n; i += 8) {
+    const __m256i m = lanes(static_cast<int>(std::min<std::size_t>(n - i, 8)));
+    const __m256 v = _mm256_maskload_ps(y + i, m);
+    const __m256 a = _mm256_andnot_ps(sign, v);
+    const __m256 e = exp8(_mm256_add_ps(a, a));
+    const __m256 r = reciprocal(_mm256_add_ps(e, one));
+    const __m256 far = _mm256_sub_ps(one, _mm256_add_ps(r, r));
+    const __m256 near =
+        _mm256_fnmadd_ps(_mm256_mul_ps(_mm256_mul_ps(a, a), a), _mm256_set1_ps(1.0F / 3.0F), a);
+    const __m256 small = _mm256_cmp_ps(a, _mm256_set1_ps(1e-3F), _CMP_LT_OQ);
+    const __m256 t = _mm256_blendv_ps(far, near, small);
+    _mm256_maskstore_ps(y + i, m, _mm256_or_ps(t, _mm256_and_ps(sign, v)));
   }
 }
 

@@ -1,6 +1,7 @@
 // Compiled with -mavx512f; called only when the CPU has it.
 #include <immintrin.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <limits>
@@ -33,6 +34,14 @@ __m512 exp16(__m512 v) {
   const __m512i e = _mm512_maskz_slli_epi32(
       kAll, _mm512_add_epi32(_mm512_maskz_cvtps_epi32(kAll, n), _mm512_set1_epi32(127)), 23);
   return _mm512_mul_ps(p, _mm512_castsi512_ps(e));
+}
+
+// 1 / x for x >= 1 (tanh's 1 + e^2|y|; the gate divides, to stay with the reference): the 14-bit
+// estimate and one Newton step, within an ulp or two of the division and several times its
+// throughput.
+__m512 reciprocal(__m512 x) {
+  const __m512 r = _mm512_maskz_rcp14_ps(kAll, x);
+  return _mm512_mul_ps(r, _mm512_fnmadd_ps(x, r, _mm512_set1_ps(2.0F)));
 }
 
 // GCC 12's _mm512_reduce_add_ps trips the same warning: sum the lanes through memory.
@@ -115,6 +124,28 @@ void gate_avx512(const float* q, const float* pooled, int rows, int d, float* ou
       _mm512_mask_storeu_ps(
           out + i, m, _mm512_div_ps(_mm512_maskz_loadu_ps(m, pooled + c), _mm512_add_ps(one, e)));
     }
+  }
+}
+
+void tanh_avx512(float* y, std::size_t n) {
+  const __m512 one = _mm512_set1_ps(1.0F);
+  const __m512i sign = _mm512_set1_epi32(static_cast<int>(0x80000000U));
+  for (std::size_t i = 0; i < n; i += 16) {
+    const __mmask16 m = lanes(static_cast<int>(std::min<std::size_t>(n - i, 16)));
+    const __m512 v = _mm512_maskz_loadu_ps(m, y + i);
+    const __m512i bits = _mm512_castps_si512(v);
+    const __m512 a = _mm512_castsi512_ps(_mm512_maskz_andnot_epi32(kAll, sign, bits));
+    const __m512 e = exp16(_mm512_add_ps(a, a));
+    const __m512 r = reciprocal(_mm512_add_ps(e, one));
+    const __m512 far = _mm512_sub_ps(one, _mm512_add_ps(r, r));
+    const __m512 near =
+        _mm512_fnmadd_ps(_mm512_mul_ps(_mm512_mul_ps(a, a), a), _mm512_set1_ps(1.0F / 3.0F), a);
+    const __mmask16 small = _mm512_cmp_ps_mask(a, _mm512_set1_ps(1e-3F), _CMP_LT_OQ);
+    const __m512 t = _mm512_mask_blend_ps(small, far, near);
+    _mm512_mask_storeu_ps(
+        y + i, m,
+        _mm512_castsi512_ps(_mm512_maskz_or_epi32(kAll, _mm512_castps_si512(t),
+                                                  _mm512_maskz_and_epi32(kAll, sign, bits))));
   }
 }
 

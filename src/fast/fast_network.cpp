@@ -56,17 +56,6 @@ int widest(const std::vector<PackedLinear>& layers) {
   return w;
 }
 
-// tanh(y) = 1 - 2 / (e^2y + 1) on |y|, with its Taylor series near 0 where that cancels.
-void tanh_in_place(Isa isa, float* y, std::size_t n, float* scratch) {
-  for (std::size_t i = 0; i < n; ++i) scratch[i] = 2.0F * std::abs(y[i]);
-  exp_in_place(isa, scratch, n);
-  for (std::size_t i = 0; i < n; ++i) {
-    const float a = std::abs(y[i]);
-    const float t = a < 1e-3F ? a - a * a * a / 3.0F : 1.0F - 2.0F / (scratch[i] + 1.0F);
-    y[i] = std::copysign(t, y[i]);
-  }
-}
-
 void sigmoid_in_place(Isa isa, float* y, std::size_t n) {
   for (std::size_t i = 0; i < n; ++i) y[i] = -y[i];
   exp_in_place(isa, y, n);
@@ -186,7 +175,7 @@ void FastNetwork::cross_boost(std::size_t layer, const float* pooled, const floa
   layer_norm(t.ffn_norm, x, rows);
 }
 
-void FastNetwork::finish(const float* x, int rows, float* out, Scratch& s) const {
+void FastNetwork::finish(const float* x, int rows, float* out) const {
   const int w = config_.output_dim;
   const auto n = static_cast<std::size_t>(rows) * w;
   linear(isa_, final_proj_, x, rows, config_.descriptor_dim, out, w, Activation::kNone);
@@ -200,7 +189,7 @@ void FastNetwork::finish(const float* x, int rows, float* out, Scratch& s) const
       sigmoid_in_place(isa_, out, n);
       break;
     case featurebooster::Activation::kTanh:
-      tanh_in_place(isa_, out, n, s.a.data());
+      RowSteps::tanh(isa_, out, n);
       break;
   }
   if (!config_.l2_normalization) return;
@@ -244,14 +233,14 @@ void FastNetwork::forward(const float* geometry, const float* descriptors, int n
     keys_values(layer, rows_of(x, r0), rows, rows_of(q, r0), pool_max.data() + p,
                 pool_sum.data() + p, pool_acc.data() + p, s);
   };
-  const auto finish_tile = [&](int r0, int rows, Scratch& s) {
-    finish(rows_of(x, r0), rows, out + static_cast<std::ptrdiff_t>(r0) * config_.output_dim, s);
+  const auto finish_tile = [&](int r0, int rows) {
+    finish(rows_of(x, r0), rows, out + static_cast<std::ptrdiff_t>(r0) * config_.output_dim);
   };
   run([&](int r0, int rows, Scratch& s) {
     self_boost(geometry + static_cast<std::ptrdiff_t>(r0) * config_.keypoint_dim,
                descriptors + static_cast<std::ptrdiff_t>(r0) * d, rows, rows_of(x, r0), s);
     if (layers_.empty()) {
-      finish_tile(r0, rows, s);
+      finish_tile(r0, rows);
     } else {
       keys_values_of(0, r0, rows, s);
     }
@@ -274,7 +263,7 @@ void FastNetwork::forward(const float* geometry, const float* descriptors, int n
       if (l + 1 < layers_.size()) {
         keys_values_of(l + 1, r0, rows, s);
       } else {
-        finish_tile(r0, rows, s);
+        finish_tile(r0, rows);
       }
     });
   }

@@ -49,7 +49,7 @@ class FastNetwork {
                    float* pool_sum, float* pool_acc, Scratch& s) const;
   void cross_boost(std::size_t layer, const float* pooled, const float* q, int rows, float* x,
                    Scratch& s) const;
-  void finish(const float* x, int rows, float* out, Scratch& s) const;
+  void finish(const float* x, int rows, float* out) const;
   void mlp(const std::vector<PackedLinear>& layers, const float* in, int in_stride, int rows,
            float* out, int out_stride, Scratch& s) const;
   void layer_norm(const Norm& norm, float* x, int rows) const;
