@@ -50,6 +50,7 @@ if(FEATUREBOOSTER_WITH_TORCH)
   endif()
 endif()
 add_subdirectory(apps)
+add_subdirectory(benchmarks)
 
 if(FEATUREBOOSTER_BUILD_TESTS)
   enable_testing()
