@@ -3,6 +3,7 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core/eigen.hpp>
@@ -25,6 +26,48 @@ Eigen::Matrix3d read_homography(const std::string& path) {
     throw Error(path + ": not an invertible homography");
   }
   return H;
+}
+
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string find_image(const fs::path& dir, int k) {
+  for (const char* ext : {".ppm", ".png", ".jpg", ".jpeg"}) {
+    if (fs::exists(dir / (std::to_string(k) + ext))) return std::to_string(k) + ext;
+  }
+  return "";
+}
+
+}  // namespace
+
+std::vector<HpatchesSequence> read_hpatches_sequences(const std::string& root) {
+  namespace fs = std::filesystem;
+  std::vector<HpatchesSequence> out;
+  std::vector<fs::path> dirs;
+  for (const auto& e : fs::directory_iterator(root)) {
+    const std::string n = e.path().filename().string();
+    if (e.is_directory() && (n.rfind("i_", 0) == 0 || n.rfind("v_", 0) == 0))
+      dirs.push_back(e.path());
+  }
+  std::sort(dirs.begin(), dirs.end());
+  for (const auto& d : dirs) {
+    HpatchesSequence s;
+    s.path = d.string();
+    s.illumination = d.filename().string()[0] == 'i';
+    s.images.push_back(find_image(d, 1));
+    if (s.images[0].empty()) throw Error(s.path + ": no reference image 1.ppm/.png/.jpg");
+    for (int k = 2;; ++k) {
+      const std::string image = find_image(d, k);
+      if (image.empty()) break;
+      s.images.push_back(image);
+      s.homographies.push_back(read_homography((d / ("H_1_" + std::to_string(k))).string()));
+    }
+    if (s.images.size() < 2) throw Error(s.path + ": needs at least images 1 and 2");
+    out.push_back(std::move(s));
+  }
+  if (out.empty()) throw Error("'" + root + "' holds no HPatches sequences (folders i_* or v_*)");
+  return out;
 }
 
 std::vector<double> homography_errors(const RowMatrixXf& keypoints1, const RowMatrixXf& keypoints2,

@@ -2,7 +2,6 @@
 #include <featurebooster/error.hpp>
 #include <featurebooster/evaluation.hpp>
 #include <featurebooster/plots.hpp>
-#include <filesystem>
 #include <fstream>
 #include <iomanip>
 #include <iostream>
@@ -16,7 +15,6 @@
 namespace {
 
 namespace fb = featurebooster;
-namespace fs = std::filesystem;
 
 struct HpatchesOptions {
   std::string root;
@@ -25,49 +23,6 @@ struct HpatchesOptions {
   std::string plot_path;
   ExtractionCli extraction;
 };
-
-struct Sequence {
-  std::string path;
-  bool illumination = false;
-  std::vector<std::string> images;            // images[0] is the reference "1.*"
-  std::vector<Eigen::Matrix3d> homographies;  // H_1_k for images[1..]
-};
-
-std::string find_image(const fs::path& dir, int k) {
-  for (const char* ext : {".ppm", ".png", ".jpg", ".jpeg"}) {
-    if (fs::exists(dir / (std::to_string(k) + ext))) return std::to_string(k) + ext;
-  }
-  return "";
-}
-
-std::vector<Sequence> read_sequences(const std::string& root) {
-  std::vector<Sequence> out;
-  std::vector<fs::path> dirs;
-  for (const auto& e : fs::directory_iterator(root)) {
-    const std::string n = e.path().filename().string();
-    if (e.is_directory() && (n.rfind("i_", 0) == 0 || n.rfind("v_", 0) == 0))
-      dirs.push_back(e.path());
-  }
-  std::sort(dirs.begin(), dirs.end());
-  for (const auto& d : dirs) {
-    Sequence s;
-    s.path = d.string();
-    s.illumination = d.filename().string()[0] == 'i';
-    s.images.push_back(find_image(d, 1));
-    if (s.images[0].empty()) throw fb::Error(s.path + ": no reference image 1.ppm/.png/.jpg");
-    for (int k = 2;; ++k) {
-      const std::string image = find_image(d, k);
-      if (image.empty()) break;
-      s.images.push_back(image);
-      s.homographies.push_back(fb::read_homography((d / ("H_1_" + std::to_string(k))).string()));
-    }
-    if (s.images.size() < 2) throw fb::Error(s.path + ": needs at least images 1 and 2");
-    out.push_back(std::move(s));
-  }
-  if (out.empty())
-    throw fb::Error("'" + root + "' holds no HPatches sequences (folders i_* or v_*)");
-  return out;
-}
 
 struct Tally {
   std::vector<double> sums = std::vector<double>(10, 0.0);
@@ -92,7 +47,7 @@ std::vector<double> as_vector(const nlohmann::json& a) {
 
 void run_hpatches(const HpatchesOptions& o) {
   const auto start = std::chrono::steady_clock::now();
-  const std::vector<Sequence> sequences = read_sequences(o.root);
+  const std::vector<fb::HpatchesSequence> sequences = fb::read_hpatches_sequences(o.root);
   std::vector<EvalMethod> methods;
   for (const auto& m : o.methods) methods.emplace_back(m);  // bad names fail before extracting
   SiftCache sift(extraction_options(o.extraction));
@@ -108,7 +63,7 @@ void run_hpatches(const HpatchesOptions& o) {
     double features = 0, matches = 0;
     int images = 0;
     for (std::size_t s = 0; s < sequences.size(); ++s) {
-      const Sequence& seq = sequences[s];
+      const fb::HpatchesSequence& seq = sequences[s];
       if (method.feature() != "orb") sift.extract(seq.path, seq.images);
       const EvalFeatures reference = method.features(seq.path, seq.images[0], sift);
       features += static_cast<double>(reference.keypoints.rows());

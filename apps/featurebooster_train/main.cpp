@@ -49,7 +49,8 @@ struct TrainOptions {
   bool resume = false;
   // raw: raw_descriptor_start(); random: random_weights(); a .safetensors path: fine-tune it
   std::string init = "raw";
-  std::string sequences_path;  // set: write the held-out images as HPatches sequences, exit
+  std::string sequences_path;        // set: write the held-out images as HPatches sequences, exit
+  std::string validation_sequences;  // set: validate on these sequences' pairs (1, k) instead
 };
 
 // One image of a pair, ready for the network.
@@ -200,6 +201,61 @@ std::vector<Pair> prepare(const std::vector<fs::path>& images, int pairs_per_ima
   return pairs;
 }
 
+// The pairs (1, k) of HPatches-layout sequences with the features eval_hpatches gives them by
+// default (COLMAP SIFT with first octave 0 and peak threshold 0.01 and no feature cap, or
+// OpenCV ORB with 3000 features), so that validation MMA@3 is eval_hpatches's MMA@3. SIFT is
+// extracted into a scratch database, removed afterwards.
+std::vector<Pair> sequence_pairs(const TrainOptions& o, const fb::ModelConfig& c) {
+  const std::vector<fb::HpatchesSequence> sequences =
+      fb::read_hpatches_sequences(o.validation_sequences);
+  std::vector<Pair> pairs;
+  const auto image_of = [](const fb::HpatchesSequence& s, std::size_t k) {
+    const fs::path path = fs::path(s.path) / s.images[k];
+    cv::Mat image = cv::imread(path.string(), cv::IMREAD_GRAYSCALE);
+    if (image.empty()) throw fb::Error("cannot read '" + path.string() + "'");
+    return image;
+  };
+  if (c.feature == "orb") {
+    constexpr int kEvalOrbFeatures = 3000;
+    for (const auto& s : sequences) {
+      const View reference = orb_view(image_of(s, 0), c, kEvalOrbFeatures);
+      for (std::size_t k = 1; k < s.images.size(); ++k)
+        pairs.push_back(
+            {reference, orb_view(image_of(s, k), c, kEvalOrbFeatures), s.homographies[k - 1]});
+    }
+    return pairs;
+  }
+  const fs::path scratch = fs::path(o.work_path) / "data-sequences.tmp";
+  fs::remove_all(scratch);
+  fs::create_directories(scratch);
+  const std::string db_path = (scratch / "database.db").string();
+  std::cerr << "train: colmap feature_extractor on the sequences in " << o.validation_sequences
+            << "\n";
+  run_colmap(colmap_run_logging_to((scratch / "colmap.log").string()), "feature_extractor",
+             {"--database_path", db_path, "--image_path", o.validation_sequences,
+              "--SiftExtraction.use_gpu", "0", "--SiftExtraction.first_octave", "0",
+              "--SiftExtraction.peak_threshold", "0.01"});
+  {
+    const fb::ColmapDatabase db(db_path, fb::ColmapDatabase::Mode::kReadOnly);
+    std::map<std::string, fb::ColmapImage> by_name;
+    for (const auto& im : db.images()) by_name[im.name] = im;
+    const auto view_of = [&](const fb::HpatchesSequence& s, std::size_t k) {
+      const std::string name =
+          (fs::relative(s.path, o.validation_sequences) / s.images[k]).generic_string();
+      const auto it = by_name.find(name);
+      if (it == by_name.end()) throw fb::Error("colmap extracted no features for '" + name + "'");
+      return sift_view(db, it->second);
+    };
+    for (const auto& s : sequences) {
+      const View reference = view_of(s, 0);
+      for (std::size_t k = 1; k < s.images.size(); ++k)
+        pairs.push_back({reference, view_of(s, k), s.homographies[k - 1]});
+    }
+  }
+  fs::remove_all(scratch);
+  return pairs;
+}
+
 // Descriptors of the first views, up to 20000 rows: what --init raw studies to place its carrier.
 fb::RowMatrixXf descriptor_sample(const std::vector<Pair>& pairs) {
   std::vector<torch::Tensor> parts;
@@ -312,9 +368,12 @@ void train(const TrainOptions& o) {
     throw fb::Error("the trainer extracts sift or orb; '" + c.name + "' needs " + c.feature);
   const auto [images, validation] = split_images(o);
   const std::vector<Pair> train_pairs = prepare(images, o.pairs_per_image, "train", o, c);
-  const std::vector<Pair> val_pairs = prepare(validation, 1, "val", o, c);
+  const std::vector<Pair> val_pairs =
+      o.validation_sequences.empty() ? prepare(validation, 1, "val", o, c) : sequence_pairs(o, c);
   std::cerr << "train: " << train_pairs.size() << " training pairs, " << val_pairs.size()
-            << " validation pairs\n";
+            << " validation pairs"
+            << (o.validation_sequences.empty() ? "" : " (from " + o.validation_sequences + ")")
+            << "\n";
 
   fb::TorchBooster model(c);
   if (o.init == "raw") {
@@ -491,6 +550,11 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--write_sequences", o.sequences_path,
                  "Write the held-out images as HPatches sequences here and exit");
+  app.add_option("--validation_sequences", o.validation_sequences,
+                 "Validate on the pairs (1, k) of these HPatches-layout sequences (e.g. what "
+                 "--write_sequences wrote from the held-out images), with eval_hpatches's "
+                 "features: the validation MMA@3 is then eval_hpatches's")
+      ->check(CLI::ExistingDirectory);
   app.add_flag("--resume", o.resume, "Continue from WORK/checkpoint.safetensors");
   try {
     app.parse(argc, argv);

@@ -15,6 +15,17 @@ namespace featurebooster {
 std::vector<double> mma_thresholds();  // 1, 2, ..., 10
 // An HPatches H_1_k file: 3 x 3 numbers, whitespace separated.
 Eigen::Matrix3d read_homography(const std::string& path);
+// One HPatches-layout sequence: a folder i_* (illumination) or v_* (viewpoint) holding images
+// 1..N (.ppm, .png, .jpg or .jpeg) and H_1_k mapping image 1 to image k.
+struct HpatchesSequence {
+  std::string path;
+  bool illumination = false;
+  std::vector<std::string> images;            // file names; images[0] is the reference "1.*"
+  std::vector<Eigen::Matrix3d> homographies;  // H_1_k for images[1..]
+};
+// The sequences under root, sorted by folder name; throws when there are none or one lacks
+// images 1 and 2.
+std::vector<HpatchesSequence> read_hpatches_sequences(const std::string& root);
 // The fraction of matches whose first keypoint, mapped by H, lies within each threshold of its
 // second keypoint (0 for every threshold when there are no matches). keypoints: N x >=2 pixels.
 std::vector<double> match_accuracy(const RowMatrixXf& keypoints1, const RowMatrixXf& keypoints2,
