@@ -69,12 +69,17 @@ if(COLMAP)
 endif()
 
 # --validation_sequences: the trainer's validation MMA@3 of raw ORB on sequences written by
-# --write_sequences is eval_hpatches's (both to 5 decimals).
+# --write_sequences is eval_hpatches's (both to 5 decimals), and the boosted one runs.
 execute_process(COMMAND ${TRAIN} ${common} --work_path ${WORK_DIR}/s --write_sequences ${WORK_DIR}/seq
                 RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE out)
 if(NOT rc EQUAL 0)
   message(FATAL_ERROR "--write_sequences failed (${rc}) ${out}")
 endif()
+# Plus a sequence of two blank images (no ORB features): its pair counts as accuracy 0.
+string(REPEAT "128 128 128\n" 4096 grey)
+file(WRITE ${WORK_DIR}/seq/v_blank/1.ppm "P3\n64 64\n255\n${grey}")
+file(WRITE ${WORK_DIR}/seq/v_blank/2.ppm "P3\n64 64\n255\n${grey}")
+file(WRITE ${WORK_DIR}/seq/v_blank/H_1_2 "1 0 0\n0 1 0\n0 0 1\n")
 execute_process(COMMAND ${COLMAP_BOOST} eval_hpatches --root ${WORK_DIR}/seq --method orb
                         --output_path ${WORK_DIR}/seq.json
                 RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE out)

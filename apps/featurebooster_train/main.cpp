@@ -289,6 +289,9 @@ double validation_mma3(const std::vector<Pair>& pairs, fb::TorchBooster& model, 
   mutual.cross_check = true;
   double sum = 0.0;
   for (const Pair& p : pairs) {
+    // A view without features (a blank image of a sequence) has no matches: accuracy 0, as
+    // eval_hpatches counts it.
+    if (p.first.keypoints.rows() == 0 || p.second.keypoints.rows() == 0) continue;
     auto describe = [&](const View& v) {
       torch::Tensor out = boosted ? model->forward(v.geometry, v.descriptors) : v.descriptors;
       out = out.contiguous();
