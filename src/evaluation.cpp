@@ -41,6 +41,10 @@ std::string find_image(const fs::path& dir, int k) {
 
 }  // namespace
 
+std::vector<std::string> default_eval_sift_args() {
+  return {"--SiftExtraction.first_octave", "0", "--SiftExtraction.peak_threshold", "0.01"};
+}
+
 std::vector<HpatchesSequence> read_hpatches_sequences(const std::string& root) {
   namespace fs = std::filesystem;
   std::vector<HpatchesSequence> out;

@@ -4,6 +4,7 @@
 
 #include <featurebooster/colmap_database.hpp>
 #include <featurebooster/error.hpp>
+#include <featurebooster/evaluation.hpp>
 #include <featurebooster/geometry.hpp>
 #include <filesystem>
 #include <fstream>
@@ -12,6 +13,13 @@
 
 namespace fb = featurebooster;
 namespace fs = std::filesystem;
+
+std::string default_sift_args() {
+  std::string joined;
+  for (const std::string& arg : fb::default_eval_sift_args())
+    joined += (joined.empty() ? "" : " ") + arg;
+  return joined;
+}
 
 void add_extraction_options(CLI::App* cmd, ExtractionCli& o) {
   cmd->add_option("--max_num_features", o.max_num_features,
@@ -138,7 +146,7 @@ EvalFeatures orb_features(const std::string& path, const std::optional<fb::Boost
   if (image.empty()) throw fb::Error("cannot read image '" + path + "'");
   std::vector<cv::KeyPoint> kps;
   cv::Mat desc;
-  cv::ORB::create(options.max_num_features.value_or(3000), 1.2F, 8)
+  cv::ORB::create(options.max_num_features.value_or(fb::kDefaultEvalOrbFeatures), 1.2F, 8)
       ->detectAndCompute(image, cv::noArray(), kps, desc);
   if (booster) desc = booster->boost(kps, desc, image.size());
   EvalFeatures f;

@@ -17,9 +17,12 @@ struct EvalFeatures {
   featurebooster::MatchableDescriptors descriptors;
 };
 
+// featurebooster::default_eval_sift_args() as one command-line string.
+std::string default_sift_args();
+
 struct ExtractionOptions {
   std::optional<int> max_num_features;
-  std::string sift_args = "--SiftExtraction.first_octave 0 --SiftExtraction.peak_threshold 0.01";
+  std::string sift_args = default_sift_args();
   std::string work_dir;  // scratch folder for COLMAP databases and the log
   int num_threads = 0;
 };

@@ -181,11 +181,17 @@ std::vector<Pair> prepare(const std::vector<fs::path>& images, int pairs_per_ima
   if (!fs::exists(db_path)) {
     std::cerr << "train: colmap feature_extractor on " << made.size() * 2 << " " << tag
               << " images\n";
-    run_colmap(colmap_run_logging_to((dir / "colmap.log").string()), "feature_extractor",
-               {"--database_path", db_path + ".tmp", "--image_path", dir.string(),
-                "--SiftExtraction.use_gpu", "0", "--SiftExtraction.max_num_features",
-                std::to_string(o.max_num_features), "--SiftExtraction.first_octave", "0",
-                "--SiftExtraction.peak_threshold", "0.01"});
+    // The evaluations' SIFT settings: train on the features the model is measured on.
+    std::vector<std::string> args = {"--database_path",
+                                     db_path + ".tmp",
+                                     "--image_path",
+                                     dir.string(),
+                                     "--SiftExtraction.use_gpu",
+                                     "0",
+                                     "--SiftExtraction.max_num_features",
+                                     std::to_string(o.max_num_features)};
+    for (const std::string& arg : fb::default_eval_sift_args()) args.push_back(arg);
+    run_colmap(colmap_run_logging_to((dir / "colmap.log").string()), "feature_extractor", args);
     check_or_record_sift_features(dir, o.max_num_features, true);
     fs::rename(db_path + ".tmp", db_path);
   } else {
@@ -202,9 +208,9 @@ std::vector<Pair> prepare(const std::vector<fs::path>& images, int pairs_per_ima
 }
 
 // The pairs (1, k) of HPatches-layout sequences with the features eval_hpatches gives them by
-// default (COLMAP SIFT with first octave 0 and peak threshold 0.01 and no feature cap, or
-// OpenCV ORB with 3000 features), so that validation MMA@3 is eval_hpatches's MMA@3. SIFT is
-// extracted into a scratch database, removed afterwards.
+// default (featurebooster::default_eval_sift_args() with no feature cap, or
+// featurebooster::kDefaultEvalOrbFeatures ORB features), so that validation MMA@3 is
+// eval_hpatches's MMA@3. SIFT is extracted into a scratch database, removed afterwards.
 std::vector<Pair> sequence_pairs(const TrainOptions& o, const fb::ModelConfig& c) {
   const std::vector<fb::HpatchesSequence> sequences =
       fb::read_hpatches_sequences(o.validation_sequences);
@@ -216,12 +222,11 @@ std::vector<Pair> sequence_pairs(const TrainOptions& o, const fb::ModelConfig& c
     return image;
   };
   if (c.feature == "orb") {
-    constexpr int kEvalOrbFeatures = 3000;
     for (const auto& s : sequences) {
-      const View reference = orb_view(image_of(s, 0), c, kEvalOrbFeatures);
+      const View reference = orb_view(image_of(s, 0), c, fb::kDefaultEvalOrbFeatures);
       for (std::size_t k = 1; k < s.images.size(); ++k)
-        pairs.push_back(
-            {reference, orb_view(image_of(s, k), c, kEvalOrbFeatures), s.homographies[k - 1]});
+        pairs.push_back({reference, orb_view(image_of(s, k), c, fb::kDefaultEvalOrbFeatures),
+                         s.homographies[k - 1]});
     }
     return pairs;
   }
@@ -231,10 +236,11 @@ std::vector<Pair> sequence_pairs(const TrainOptions& o, const fb::ModelConfig& c
   const std::string db_path = (scratch / "database.db").string();
   std::cerr << "train: colmap feature_extractor on the sequences in " << o.validation_sequences
             << "\n";
-  run_colmap(colmap_run_logging_to((scratch / "colmap.log").string()), "feature_extractor",
-             {"--database_path", db_path, "--image_path", o.validation_sequences,
-              "--SiftExtraction.use_gpu", "0", "--SiftExtraction.first_octave", "0",
-              "--SiftExtraction.peak_threshold", "0.01"});
+  std::vector<std::string> args = {
+      "--database_path",          db_path, "--image_path", o.validation_sequences,
+      "--SiftExtraction.use_gpu", "0"};
+  for (const std::string& arg : fb::default_eval_sift_args()) args.push_back(arg);
+  run_colmap(colmap_run_logging_to((scratch / "colmap.log").string()), "feature_extractor", args);
   {
     const fb::ColmapDatabase db(db_path, fb::ColmapDatabase::Mode::kReadOnly);
     std::map<std::string, fb::ColmapImage> by_name;

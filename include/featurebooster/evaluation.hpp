@@ -26,6 +26,11 @@ struct HpatchesSequence {
 // The sequences under root, sorted by folder name; throws when there are none or one lacks
 // images 1 and 2.
 std::vector<HpatchesSequence> read_hpatches_sequences(const std::string& root);
+// The features the image-matching evaluations extract unless told otherwise, shared by
+// `colmap_boost eval_hpatches` and the trainer's --validation_sequences so that both measure
+// the same thing: `colmap feature_extractor` with these options, OpenCV ORB with this many.
+std::vector<std::string> default_eval_sift_args();
+constexpr int kDefaultEvalOrbFeatures = 3000;
 // The fraction of matches whose first keypoint, mapped by H, lies within each threshold of its
 // second keypoint (0 for every threshold when there are no matches). keypoints: N x >=2 pixels.
 std::vector<double> match_accuracy(const RowMatrixXf& keypoints1, const RowMatrixXf& keypoints2,
