@@ -71,21 +71,31 @@ const float* x_row(const Block& b, int r) {
 }
 
 // act(acc) (+ residual) into rows [row, row + M), columns [col, col + 16 * NV) cut at out. The
-// residual is read before y is written, so it may alias y.
+// residual is read before y is written, so it may alias y. Whole vectors load and store
+// unmasked: a masked store to memory costs several times a plain one (perf put the masked
+// epilogue at a fifth of the int8 kernel's time). Inlined, so acc stays in registers.
 template <int M, int NV>
-void store(const Block& b, int col, __m512 (&acc)[M][NV]) {
+[[gnu::always_inline]] inline void store(const Block& b, int col, __m512 (&acc)[M][NV]) {
   const LinearArgs& a = *b.a;
-  for (int i = 0; i < M; ++i) {
-    const std::ptrdiff_t row = b.row + i;
-    for (int j = 0; j < NV; ++j) {
-      const int c = col + kLanes * j;
-      const __mmask16 mask = lane_mask(b.w->out - c);
+  for (int j = 0; j < NV; ++j) {
+    const int c = col + kLanes * j;
+    const bool whole = b.w->out - c >= kLanes;
+    const __mmask16 mask = lane_mask(b.w->out - c);
+    for (int i = 0; i < M; ++i) {
+      const std::ptrdiff_t row = b.row + i;
       __m512 v = acc[i][j];
       if (a.relu) v = max_ps(_mm512_setzero_ps(), v);  // NaN propagates, as in generic
+      float* y = a.y + row * a.y_stride + c;
       if (a.residual) {
-        v = _mm512_add_ps(v, _mm512_maskz_loadu_ps(mask, a.residual + row * a.residual_stride + c));
+        const float* residual = a.residual + row * a.residual_stride + c;
+        v = _mm512_add_ps(
+            v, whole ? _mm512_loadu_ps(residual) : _mm512_maskz_loadu_ps(mask, residual));
       }
-      _mm512_mask_storeu_ps(a.y + row * a.y_stride + c, mask, v);
+      if (whole) {
+        _mm512_storeu_ps(y, v);
+      } else {
+        _mm512_mask_storeu_ps(y, mask, v);
+      }
     }
   }
 }
