@@ -117,6 +117,21 @@ TEST(FastAp, UnmatchedPenaltyPushesKeypointsWithoutCorrespondence) {
   EXPECT_EQ(fb::unmatched_penalty(d, torch::ones({2, 3}), 0.5, true).item<double>(), 0.0);
 }
 
+TEST(FastAp, MatchingNceIsTheSoftmaxMassOnTheCorrespondences) {
+  const torch::Tensor d = torch::tensor({{0.0, 2.0, 4.0}, {2.0, 0.0, 1.0}}, torch::kFloat64);
+  const torch::Tensor labels = torch::tensor({{1, 0, -1}, {0, 0, 0}});
+  // Temperature 0.25 of 4: logits -d. Row 0 (entry 2 ignored): -log(1 / (1 + e^-2)); row 1 has
+  // no positive. Column 0: -log(1 / (1 + e^-2)); columns 1 and 2 have none.
+  const double expected = std::log(1.0 + std::exp(-2.0));
+  EXPECT_NEAR(fb::matching_nce(d, labels, 4.0, 0.25).item<double>(), expected, 1e-12);
+  EXPECT_EQ(fb::matching_nce(d, torch::zeros({2, 3}, torch::kLong), 4.0, 0.25).item<double>(), 0.0);
+  // Rows and columns without a positive are left out before the log, not after: no NaN.
+  const torch::Tensor x = d.clone().requires_grad_(true);
+  fb::matching_nce(x, labels, 4.0, 0.25).backward();
+  EXPECT_TRUE(torch::isfinite(x.grad()).all().item<bool>());
+  EXPECT_GT(x.grad().abs().sum().item<double>(), 0.0);
+}
+
 TEST(FastAp, HistogramsAreTheTriangularKernels) {
   // The definition: every distance weighted by each bin's triangular kernel (the paper's 10
   // bins, and the 40 that the shipped SIFT models train with).
@@ -144,9 +159,11 @@ TEST(FastAp, GradientMatchesFiniteDifferences) {
   labels.index_put_({torch::indexing::Slice(), 0}, 1);
   labels.index_put_({0, 5}, -1);
   const torch::Tensor original = fb::fastap(d0 + 0.3, labels, 4.0).ap.detach();
+  // The paper's loss and the optional matching term, whose masked rows must not leak NaNs.
   auto loss_of = [&](const torch::Tensor& d) {
     fb::FastApResult o{original, torch::ones({3}, torch::kBool)};
-    return fb::booster_loss(fb::fastap(d, labels, 4.0), o, 10.0);
+    return fb::booster_loss(fb::fastap(d, labels, 4.0), o, 10.0) +
+           fb::matching_nce(d, labels, 4.0, 0.1);
   };
   torch::Tensor d = d0.clone().requires_grad_(true);
   loss_of(d).backward();

@@ -44,7 +44,8 @@ struct TrainOptions {
   double negative_px = 15.0;    // the paper's: errors between the two are ignored
   bool symmetric = false;       // queries from both images of a pair, not only the first
   double clip_grad_norm = 0.0;  // > 0: gradients rescaled to at most this norm per step
-  double unmatched_weight = 0.0, unmatched_margin = 0.5;  // see unmatched_penalty()
+  double unmatched_weight = 0.0, unmatched_margin = 0.5;      // see unmatched_penalty()
+  double matching_weight = 0.0, matching_temperature = 0.02;  // see matching_nce()
   unsigned seed = 0;
   bool resume = false;
   // raw: raw_descriptor_start(); random: random_weights(); a .safetensors path: fine-tune it
@@ -451,6 +452,10 @@ void train(const TrainOptions& o) {
         loss = loss + o.unmatched_weight *
                           fb::unmatched_penalty(d, labels, o.unmatched_margin, o.symmetric);
       }
+      if (o.matching_weight > 0.0) {
+        loss = loss + o.matching_weight * fb::matching_nce(d, labels, binary ? c.output_dim : 4.0,
+                                                           o.matching_temperature);
+      }
       loss = loss / o.batch_size;
       loss.backward();
       step_loss += loss.item<double>();
@@ -540,6 +545,16 @@ int main(int argc, char** argv) {
                  "Distance below which that term pushes (float: 2 - 2 d.d'; binary: bits)")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
+  app.add_option("--matching_weight", o.matching_weight,
+                 "Weight of the term asking each keypoint's correspondences to be nearer than "
+                 "every other keypoint of the other image, as mutual nearest-neighbour matching "
+                 "does (0: off, the paper's loss)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--matching_temperature", o.matching_temperature,
+                 "Its softmax temperature, as a fraction of the largest distance")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   app.add_option("--pairs_per_image", o.pairs_per_image, "Warped pairs made from each image")
       ->capture_default_str();
   app.add_option("--max_num_features", o.max_num_features, "Features per image")

@@ -1,5 +1,7 @@
 #include "fastap.hpp"
 
+#include <limits>
+
 namespace featurebooster {
 
 FastApResult fastap(const torch::Tensor& distances, const torch::Tensor& labels,
@@ -53,6 +55,23 @@ torch::Tensor unmatched_penalty(const torch::Tensor& distances, const torch::Ten
     count = count + back_count;
   }
   return sum / count.clamp_min(1.0);
+}
+
+torch::Tensor matching_nce(const torch::Tensor& distances, const torch::Tensor& labels,
+                           double max_distance, double temperature) {
+  const double inf = std::numeric_limits<double>::infinity();
+  const torch::Tensor logits =
+      (-distances / (max_distance * temperature)).masked_fill(labels == -1, -inf);
+  const auto one_way = [inf](const torch::Tensor& z, const torch::Tensor& l) {
+    const torch::Tensor positive = l == 1;
+    const torch::Tensor has = positive.any(1);
+    // Rows without a positive would give -inf - (-inf): keep them out before the log-sum-exp.
+    const torch::Tensor kept = z.index({has});
+    const torch::Tensor on_positives =
+        torch::logsumexp(kept.masked_fill(~positive.index({has}), -inf), 1);
+    return (torch::logsumexp(kept, 1) - on_positives).sum() / has.sum().clamp_min(1).to(z.dtype());
+  };
+  return 0.5 * (one_way(logits, labels) + one_way(logits.t(), labels.t()));
 }
 
 torch::Tensor float_distances(const torch::Tensor& a, const torch::Tensor& b) {

@@ -26,6 +26,15 @@ FastApResult pair_fastap(const torch::Tensor& distances, const torch::Tensor& la
 torch::Tensor unmatched_penalty(const torch::Tensor& distances, const torch::Tensor& labels,
                                 double margin, bool both_ways);
 
+// What mutual nearest-neighbour matching rewards, which FastAP over the labelled keypoints does
+// not see: each keypoint's correspondences must be nearer than every other keypoint of the other
+// image, those without a correspondence included. With logits -distance / (max_distance *
+// temperature) and ignored entries (-1) left out, the mean over rows with a positive of
+// -log(softmax mass on the positives), averaged with the same over the columns (the matching
+// test of both images). 0 when no row or column has a positive.
+torch::Tensor matching_nce(const torch::Tensor& distances, const torch::Tensor& labels,
+                           double max_distance, double temperature);
+
 // Float descriptors (unit rows): 2 - 2 a.b, in [0, 4].
 torch::Tensor float_distances(const torch::Tensor& a, const torch::Tensor& b);
 // Binary descriptors from tanh outputs: signs in the forward pass, the tanh gradient in the
