@@ -109,7 +109,12 @@ FastNetwork::FastNetwork(const ModelConfig& config, const TensorMap& tensors, Pr
     t.ffn_norm = norm(p + ".ffn.layer_norm");
     layers_.push_back(std::move(t));
   }
-  final_proj_ = linear_of(tensors, "final_proj", precision);
+  // An int8 final projection's rounding lands directly in a float descriptor (SIFT+Boost-F on
+  // boat: 0.7 MMA@3 points below float32, 0.2 with this layer in float32); binary outputs keep
+  // only its signs, so they take the precision.
+  final_proj_ =
+      linear_of(tensors, "final_proj",
+                precision == Precision::kInt8 && !config.binary ? Precision::kFloat32 : precision);
 }
 
 // out (rows x width of the last layer) += mlp(in): ReLU between layers, none after the last.
