@@ -170,9 +170,10 @@ TEST(FastEngine, TanhIsAccurateOnEveryIsa) {
   }
 }
 
-// Widths that are not a multiple of the vector length exercise the masked tails.
+// Widths that are not a multiple of the vector length exercise the masked tails; 21 rows, a
+// full block of 16 rows and a partial one for the blocked layer norm.
 TEST(FastEngine, RowStepsMatchTheirFormulasOnEveryIsa) {
-  constexpr int kRowCount = 5;
+  constexpr int kRowCount = 21;
   for (int d : {1, 13, 37, 128}) {
     const fb::RowMatrixXf x = fbtest::gaussian_matrix(kRowCount, d, 3, 2.0F);
     const fb::RowMatrixXf v = fbtest::gaussian_matrix(kRowCount, d, 4, 1.0F);

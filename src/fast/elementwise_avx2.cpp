@@ -43,11 +43,12 @@ __m256i lanes(int n) {
   return _mm256_cmpgt_epi32(_mm256_set1_epi32(n), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
 }
 
-float sum8(__m256 v) {
-  __m128 s = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
-  s = _mm_add_ps(s, _mm_movehl_ps(s, s));
-  s = _mm_add_ss(s, _mm_movehdup_ps(s));
-  return _mm_cvtss_f32(s);
+// Lane r of the result: the sum of v[r]'s 8 lanes (horizontal adds, then the 128-bit halves).
+__m256 sum_rows(const __m256 (&v)[8]) {
+  const __m256 low = _mm256_hadd_ps(_mm256_hadd_ps(v[0], v[1]), _mm256_hadd_ps(v[2], v[3]));
+  const __m256 high = _mm256_hadd_ps(_mm256_hadd_ps(v[4], v[5]), _mm256_hadd_ps(v[6], v[7]));
+  return _mm256_add_ps(_mm256_permute2f128_ps(low, high, 0x20),
+                       _mm256_permute2f128_ps(low, high, 0x31));
 }
 
 }  // namespace
@@ -60,28 +61,47 @@ void exp_in_place_avx2(float* x, std::size_t n) {
   _mm256_maskstore_ps(x + i, mask, exp8(_mm256_maskload_ps(x + i, mask)));
 }
 
+// Blocks of 8 rows, for the reason given in the AVX-512 version.
 void layer_norm_avx2(float* x, int rows, int d, const float* gamma, const float* beta, float eps) {
-  const auto width = static_cast<float>(d);
-  for (int r = 0; r < rows; ++r) {
-    float* row = x + static_cast<std::ptrdiff_t>(r) * d;
-    __m256 total = _mm256_setzero_ps();
-    for (int c = 0; c < d; c += 8)
-      total = _mm256_add_ps(total, _mm256_maskload_ps(row + c, lanes(d - c)));
-    const __m256 mean = _mm256_set1_ps(sum8(total) / width);
-    __m256 squares = _mm256_setzero_ps();
-    for (int c = 0; c < d; c += 8) {
-      const __m256i m = lanes(d - c);
-      const __m256 v = _mm256_and_ps(_mm256_sub_ps(_mm256_maskload_ps(row + c, m), mean),
-                                     _mm256_castsi256_ps(m));
-      squares = _mm256_fmadd_ps(v, v, squares);
+  const __m256 width = _mm256_set1_ps(static_cast<float>(d));
+  alignas(32) float mean[8];
+  alignas(32) float inv[8];
+  for (int r0 = 0; r0 < rows; r0 += 8) {
+    const int block = std::min(8, rows - r0);
+    float* first = x + static_cast<std::ptrdiff_t>(r0) * d;
+    const auto row = [&](int r) { return first + static_cast<std::ptrdiff_t>(r) * d; };
+    __m256 part[8];
+    for (int r = 0; r < 8; ++r) {
+      __m256 total = _mm256_setzero_ps();  // in a register: part[] may live in memory
+      for (int c = 0; r < block && c < d; c += 8)
+        total = _mm256_add_ps(total, _mm256_maskload_ps(row(r) + c, lanes(d - c)));
+      part[r] = total;
     }
-    const __m256 inv = _mm256_set1_ps(1.0F / std::sqrt(sum8(squares) / width + eps));
-    for (int c = 0; c < d; c += 8) {
-      const __m256i m = lanes(d - c);
-      const __m256 v = _mm256_mul_ps(_mm256_sub_ps(_mm256_maskload_ps(row + c, m), mean), inv);
-      _mm256_maskstore_ps(
-          row + c, m,
-          _mm256_fmadd_ps(v, _mm256_maskload_ps(gamma + c, m), _mm256_maskload_ps(beta + c, m)));
+    _mm256_store_ps(mean, _mm256_div_ps(sum_rows(part), width));
+    for (int r = 0; r < 8; ++r) {
+      const __m256 m = _mm256_set1_ps(mean[r]);
+      __m256 squares = _mm256_setzero_ps();
+      for (int c = 0; r < block && c < d; c += 8) {
+        const __m256i k = lanes(d - c);
+        const __m256 v = _mm256_and_ps(_mm256_sub_ps(_mm256_maskload_ps(row(r) + c, k), m),
+                                       _mm256_castsi256_ps(k));
+        squares = _mm256_fmadd_ps(v, v, squares);
+      }
+      part[r] = squares;
+    }
+    const __m256 var = _mm256_div_ps(sum_rows(part), width);
+    _mm256_store_ps(inv, _mm256_div_ps(_mm256_set1_ps(1.0F),
+                                       _mm256_sqrt_ps(_mm256_add_ps(var, _mm256_set1_ps(eps)))));
+    for (int r = 0; r < block; ++r) {
+      const __m256 m = _mm256_set1_ps(mean[r]);
+      const __m256 scale = _mm256_set1_ps(inv[r]);
+      for (int c = 0; c < d; c += 8) {
+        const __m256i k = lanes(d - c);
+        const __m256 v = _mm256_mul_ps(_mm256_sub_ps(_mm256_maskload_ps(row(r) + c, k), m), scale);
+        _mm256_maskstore_ps(
+            row(r) + c, k,
+            _mm256_fmadd_ps(v, _mm256_maskload_ps(gamma + c, k), _mm256_maskload_ps(beta + c, k)));
+      }
     }
   }
 }

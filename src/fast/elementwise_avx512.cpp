@@ -44,13 +44,29 @@ __m512 reciprocal(__m512 x) {
   return _mm512_mul_ps(r, _mm512_fnmadd_ps(x, r, _mm512_set1_ps(2.0F)));
 }
 
-// GCC 12's _mm512_reduce_add_ps trips the same warning: sum the lanes through memory.
-float sum16(__m512 v) {
-  alignas(64) float part[16];
-  _mm512_store_ps(part, v);
-  float total = 0.0F;
-  for (float p : part) total += p;
-  return total;
+// Lane r of the result: the sum of v[r]'s 16 lanes. Pairs, then quads of vectors are added
+// within 128-bit blocks, then the blocks across; zero-masked forms for the reason above.
+__m512 sum_rows(const __m512 (&v)[16]) {
+  __m512 pairs[8];
+  for (int i = 0; i < 8; ++i) {
+    pairs[i] = _mm512_add_ps(_mm512_maskz_unpacklo_ps(kAll, v[2 * i], v[2 * i + 1]),
+                             _mm512_maskz_unpackhi_ps(kAll, v[2 * i], v[2 * i + 1]));
+  }
+  __m512 quads[4];
+  for (int i = 0; i < 4; ++i) {
+    const __m512 a = pairs[2 * i];
+    const __m512 b = pairs[2 * i + 1];
+    quads[i] = _mm512_add_ps(_mm512_maskz_shuffle_ps(kAll, a, b, _MM_SHUFFLE(1, 0, 1, 0)),
+                             _mm512_maskz_shuffle_ps(kAll, a, b, _MM_SHUFFLE(3, 2, 3, 2)));
+  }
+  const auto halves = [](__m512 a, __m512 b) {
+    return _mm512_add_ps(_mm512_maskz_shuffle_f32x4(kAll, a, b, _MM_SHUFFLE(1, 0, 1, 0)),
+                         _mm512_maskz_shuffle_f32x4(kAll, a, b, _MM_SHUFFLE(3, 2, 3, 2)));
+  };
+  const __m512 low = halves(quads[0], quads[1]);
+  const __m512 high = halves(quads[2], quads[3]);
+  return _mm512_add_ps(_mm512_maskz_shuffle_f32x4(kAll, low, high, _MM_SHUFFLE(2, 0, 2, 0)),
+                       _mm512_maskz_shuffle_f32x4(kAll, low, high, _MM_SHUFFLE(3, 1, 3, 1)));
 }
 
 __mmask16 lanes(int n) { return n >= 16 ? 0xFFFF : static_cast<__mmask16>((1U << n) - 1U); }
@@ -65,28 +81,52 @@ void exp_in_place_avx512(float* x, std::size_t n) {
   _mm512_mask_storeu_ps(x + i, mask, exp16(_mm512_maskz_loadu_ps(mask, x + i)));
 }
 
+// Layer norms run over blocks of 16 rows: the 16 rows' lane sums are reduced into one vector
+// (lane r: row r's sum), so the mean, the variance and 1/sqrt(var + eps) are one vector step per
+// block. Row by row, the two horizontal sums and the scalar square root and division were
+// dependent chains that left a layer norm at ~120 cycles per 128-float row.
 void layer_norm_avx512(float* x, int rows, int d, const float* gamma, const float* beta,
                        float eps) {
-  const auto width = static_cast<float>(d);
-  for (int r = 0; r < rows; ++r) {
-    float* row = x + static_cast<std::ptrdiff_t>(r) * d;
-    __m512 total = _mm512_setzero_ps();
-    for (int c = 0; c < d; c += 16)
-      total = _mm512_add_ps(total, _mm512_maskz_loadu_ps(lanes(d - c), row + c));
-    const __m512 mean = _mm512_set1_ps(sum16(total) / width);
-    __m512 squares = _mm512_setzero_ps();
-    for (int c = 0; c < d; c += 16) {
-      const __mmask16 m = lanes(d - c);
-      const __m512 v = _mm512_maskz_sub_ps(m, _mm512_maskz_loadu_ps(m, row + c), mean);
-      squares = _mm512_fmadd_ps(v, v, squares);
+  const __m512 width = _mm512_set1_ps(static_cast<float>(d));
+  alignas(64) float mean[16];
+  alignas(64) float inv[16];
+  for (int r0 = 0; r0 < rows; r0 += 16) {
+    const int block = std::min(16, rows - r0);
+    float* first = x + static_cast<std::ptrdiff_t>(r0) * d;
+    const auto row = [&](int r) { return first + static_cast<std::ptrdiff_t>(r) * d; };
+    __m512 part[16];
+    for (int r = 0; r < 16; ++r) {
+      __m512 total = _mm512_setzero_ps();  // in a register: part[] may live in memory
+      for (int c = 0; r < block && c < d; c += 16)
+        total = _mm512_add_ps(total, _mm512_maskz_loadu_ps(lanes(d - c), row(r) + c));
+      part[r] = total;
     }
-    const __m512 inv = _mm512_set1_ps(1.0F / std::sqrt(sum16(squares) / width + eps));
-    for (int c = 0; c < d; c += 16) {
-      const __mmask16 m = lanes(d - c);
-      const __m512 v = _mm512_mul_ps(_mm512_sub_ps(_mm512_maskz_loadu_ps(m, row + c), mean), inv);
-      _mm512_mask_storeu_ps(row + c, m,
-                            _mm512_fmadd_ps(v, _mm512_maskz_loadu_ps(m, gamma + c),
-                                            _mm512_maskz_loadu_ps(m, beta + c)));
+    _mm512_store_ps(mean, _mm512_div_ps(sum_rows(part), width));
+    for (int r = 0; r < 16; ++r) {
+      const __m512 m = _mm512_set1_ps(mean[r]);
+      __m512 squares = _mm512_setzero_ps();
+      for (int c = 0; r < block && c < d; c += 16) {
+        const __mmask16 k = lanes(d - c);
+        const __m512 v = _mm512_maskz_sub_ps(k, _mm512_maskz_loadu_ps(k, row(r) + c), m);
+        squares = _mm512_fmadd_ps(v, v, squares);
+      }
+      part[r] = squares;
+    }
+    const __m512 var = _mm512_div_ps(sum_rows(part), width);
+    _mm512_store_ps(
+        inv, _mm512_div_ps(_mm512_set1_ps(1.0F),
+                           _mm512_maskz_sqrt_ps(kAll, _mm512_add_ps(var, _mm512_set1_ps(eps)))));
+    for (int r = 0; r < block; ++r) {
+      const __m512 m = _mm512_set1_ps(mean[r]);
+      const __m512 scale = _mm512_set1_ps(inv[r]);
+      for (int c = 0; c < d; c += 16) {
+        const __mmask16 k = lanes(d - c);
+        const __m512 v =
+            _mm512_mul_ps(_mm512_sub_ps(_mm512_maskz_loadu_ps(k, row(r) + c), m), scale);
+        _mm512_mask_storeu_ps(row(r) + c, k,
+                              _mm512_fmadd_ps(v, _mm512_maskz_loadu_ps(k, gamma + c),
+                                              _mm512_maskz_loadu_ps(k, beta + c)));
+      }
     }
   }
 }
