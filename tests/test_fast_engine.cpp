@@ -179,15 +179,15 @@ TEST(FastEngine, RowStepsMatchTheirFormulasOnEveryIsa) {
     const fb::RowMatrixXf v = fbtest::gaussian_matrix(kRowCount, d, 4, 1.0F);
     const Eigen::RowVectorXf gamma = fbtest::gaussian_matrix(1, d, 5, 1.0F).row(0);
     const Eigen::RowVectorXf beta = fbtest::gaussian_matrix(1, d, 6, 1.0F).row(0);
-    fb::RowMatrixXf norm_want(kRowCount, d), gate_want(kRowCount, d);
+    fb::RowMatrixXf norm_want(kRowCount, d), sigmoid_want(kRowCount, d);
     for (int r = 0; r < kRowCount; ++r) {
       const double mean = x.row(r).cast<double>().mean();
       const double var = (x.row(r).cast<double>().array() - mean).square().mean();
       for (int c = 0; c < d; ++c) {
         norm_want(r, c) =
             static_cast<float>((x(r, c) - mean) / std::sqrt(var + 1e-5) * gamma[c] + beta[c]);
-        gate_want(r, c) =
-            static_cast<float>(beta[c] / (1.0 + std::exp(-static_cast<double>(x(r, c)))));
+        sigmoid_want(r, c) =
+            static_cast<float>(1.0 / (1.0 + std::exp(-static_cast<double>(x(r, c)))));
       }
     }
     const Eigen::RowVectorXf top = x.colwise().maxCoeff();
@@ -199,8 +199,14 @@ TEST(FastEngine, RowStepsMatchTheirFormulasOnEveryIsa) {
       fb::RowMatrixXf y = x;
       fast::RowSteps::layer_norm(isa, y.data(), kRowCount, d, gamma.data(), beta.data(), 1e-5F);
       EXPECT_LE((y - norm_want).cwiseAbs().maxCoeff(), 1e-5F) << at;
-      fast::RowSteps::gate(isa, x.data(), beta.data(), kRowCount, d, y.data());
-      EXPECT_LE((y - gate_want).cwiseAbs().maxCoeff(), 1e-5F) << at;
+      // Read as the queries of a fused product: rows 2d apart, the keys beside them.
+      fb::RowMatrixXf queries_keys(kRowCount, 2 * d);
+      queries_keys << x, v;
+      fast::RowSteps::sigmoid(isa, queries_keys.data(), 2 * d, kRowCount, d, y.data());
+      EXPECT_LE((y - sigmoid_want).cwiseAbs().maxCoeff(), 1e-6F) << at;
+      y = x;
+      fast::RowSteps::sigmoid(isa, y.data(), d, kRowCount, d, y.data());
+      EXPECT_LE((y - sigmoid_want).cwiseAbs().maxCoeff(), 1e-6F) << at << " in place";
       // Keys and values side by side in one matrix, as the fused query/key/value product
       // leaves them: rows 2d apart.
       fb::RowMatrixXf keys_values(kRowCount, 2 * d);

@@ -332,6 +332,34 @@ TEST(Kernels, PackLayouts) {
   EXPECT_THROW(fast::pack_linear(weight, bias, 0, 3, Precision::kFloat32), featurebooster::Error);
 }
 
+// Power-of-two scales: W diag(s) x and W (s x) round alike, so the outputs are equal exactly.
+TEST(Kernels, ScaledInputsFoldIntoTheWeights) {
+  const int out = 19, in = 37;
+  std::mt19937 rng(7);
+  std::normal_distribution<float> normal;
+  std::vector<float> weight(static_cast<std::size_t>(out) * in), bias(out), x(in), scale(in);
+  for (float& v : weight) v = normal(rng);
+  for (float& v : bias) v = normal(rng);
+  for (float& v : x) v = normal(rng);
+  for (int k = 0; k < in; ++k) scale[k] = std::ldexp(k % 2 == 0 ? 1.0F : -1.0F, k % 5 - 2);
+  std::vector<float> scaled_x(in);
+  for (int k = 0; k < in; ++k) scaled_x[k] = x[k] * scale[k];
+  const PackedLinear w =
+      fast::pack_linear(weight.data(), bias.data(), out, in, Precision::kFloat32);
+  PackedLinear folded;
+  fast::scale_inputs(w, scale.data(), folded);
+  for (Isa isa : kIsas) {
+    if (!fast::isa_supported(isa)) continue;
+    std::vector<float> want(out), got(out);
+    fast::linear(isa, w, scaled_x.data(), 1, in, want.data(), out, Activation::kNone);
+    fast::linear(isa, folded, x.data(), 1, in, got.data(), out, Activation::kNone);
+    EXPECT_EQ(got, want) << fast::isa_name(isa);
+  }
+  const PackedLinear b =
+      fast::pack_linear(weight.data(), bias.data(), out, in, Precision::kBFloat16);
+  EXPECT_THROW(fast::scale_inputs(b, scale.data(), folded), featurebooster::Error);
+}
+
 TEST(Kernels, RejectsBadArguments) {
   const float weight[] = {1.0F, 2.0F};
   const PackedLinear w = fast::pack_linear(weight, nullptr, 1, 2, Precision::kFloat32);

@@ -119,22 +119,24 @@ void RowSteps::l2_normalize(float* x, int rows, int d) {
   }
 }
 
-void RowSteps::gate(Isa isa, const float* q, const float* pooled, int rows, int d, float* out) {
+void RowSteps::sigmoid(Isa isa, const float* x, int stride, int rows, int d, float* out) {
   switch (isa) {
     case Isa::kAvx512:
-      detail::gate_avx512(q, pooled, rows, d, out);
+      detail::sigmoid_avx512(x, stride, rows, d, out);
       return;
     case Isa::kAvx2:
-      detail::gate_avx2(q, pooled, rows, d, out);
+      detail::sigmoid_avx2(x, stride, rows, d, out);
       return;
     case Isa::kGeneric:
       break;
   }
-  const auto n = static_cast<std::size_t>(rows) * d;
-  for (std::size_t i = 0; i < n; ++i) out[i] = -q[i];
-  exp_in_place(isa, out, n);
-  for (int r = 0; r < rows; ++r)
-    for (int c = 0; c < d; ++c) out[r * d + c] = pooled[c] / (1.0F + out[r * d + c]);
+  for (int r = 0; r < rows; ++r) {
+    const float* in = x + static_cast<std::ptrdiff_t>(r) * stride;
+    float* y = out + static_cast<std::ptrdiff_t>(r) * d;
+    for (int c = 0; c < d; ++c) y[c] = -in[c];
+    exp_in_place(isa, y, static_cast<std::size_t>(d));
+    for (int c = 0; c < d; ++c) y[c] = 1.0F / (1.0F + y[c]);
+  }
 }
 
 void RowSteps::tanh(Isa isa, float* y, std::size_t n) {

@@ -24,8 +24,10 @@ struct RowSteps {
                    float* largest, float* sum, float* acc);
   // Each row divided by max(|row|, 1e-12), as torch.nn.functional.normalize (all ISAs: scalar).
   static void l2_normalize(float* x, int rows, int d);
-  // out = sigmoid(q) * pooled, pooled broadcast over the rows.
-  static void gate(Isa isa, const float* q, const float* pooled, int rows, int d, float* out);
+  // out[r, c] = 1 / (1 + e^-x[r, c]) for rows of d floats: x's rows `stride` floats apart (the
+  // queries inside the fused query/key/value output), out's contiguous; out may be x when
+  // stride == d.
+  static void sigmoid(Isa isa, const float* x, int stride, int rows, int d, float* out);
   // tanh of n floats in place: 1 - 2 / (e^2|y| + 1) with y's sign, and |y| - |y|^3 / 3 below
   // 1e-3 where that cancels.
   static void tanh(Isa isa, float* y, std::size_t n);
@@ -40,8 +42,8 @@ void pool_avx2(const float* k, const float* v, int rows, int d, int stride, floa
                float* sum, float* acc);
 void pool_avx512(const float* k, const float* v, int rows, int d, int stride, float* largest,
                  float* sum, float* acc);
-void gate_avx2(const float* q, const float* pooled, int rows, int d, float* out);
-void gate_avx512(const float* q, const float* pooled, int rows, int d, float* out);
+void sigmoid_avx2(const float* x, int stride, int rows, int d, float* out);
+void sigmoid_avx512(const float* x, int stride, int rows, int d, float* out);
 void tanh_avx2(float* y, std::size_t n);
 void tanh_avx512(float* y, std::size_t n);
 }  // namespace detail

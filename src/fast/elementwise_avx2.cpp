@@ -31,7 +31,7 @@ __m256 exp8(__m256 v) {
   return _mm256_mul_ps(p, _mm256_castsi256_ps(e));
 }
 
-// 1 / x for x >= 1 (tanh's 1 + e^2|y|; the gate divides, to stay with the reference): the 12-bit
+// 1 / x for x >= 1 (tanh's 1 + e^2|y|; the sigmoid divides, to stay with the reference): the 12-bit
 // estimate and one Newton step, within a few ulps of the division and several times its throughput.
 __m256 reciprocal(__m256 x) {
   const __m256 r = _mm256_rcp_ps(x);
@@ -128,15 +128,15 @@ void pool_avx2(const float* k, const float* v, int rows, int d, int stride, floa
   }
 }
 
-void gate_avx2(const float* q, const float* pooled, int rows, int d, float* out) {
+void sigmoid_avx2(const float* x, int stride, int rows, int d, float* out) {
   const __m256 one = _mm256_set1_ps(1.0F);
   for (int r = 0; r < rows; ++r) {
+    const float* in = x + static_cast<std::ptrdiff_t>(r) * stride;
+    float* y = out + static_cast<std::ptrdiff_t>(r) * d;
     for (int c = 0; c < d; c += 8) {
       const __m256i m = lanes(d - c);
-      const std::ptrdiff_t i = static_cast<std::ptrdiff_t>(r) * d + c;
-      const __m256 e = exp8(_mm256_sub_ps(_mm256_setzero_ps(), _mm256_maskload_ps(q + i, m)));
-      _mm256_maskstore_ps(out + i, m,
-                          _mm256_div_ps(_mm256_maskload_ps(pooled + c, m), _mm256_add_ps(one, e)));
+      const __m256 e = exp8(_mm256_sub_ps(_mm256_setzero_ps(), _mm256_maskload_ps(in + c, m)));
+      _mm256_maskstore_ps(y + c, m, _mm256_div_ps(one, _mm256_add_ps(one, e)));
     }
   }
 }

@@ -36,7 +36,7 @@ __m512 exp16(__m512 v) {
   return _mm512_mul_ps(p, _mm512_castsi512_ps(e));
 }
 
-// 1 / x for x >= 1 (tanh's 1 + e^2|y|; the gate divides, to stay with the reference): the 14-bit
+// 1 / x for x >= 1 (tanh's 1 + e^2|y|; the sigmoid divides, to stay with the reference): the 14-bit
 // estimate and one Newton step, within an ulp or two of the division and several times its
 // throughput.
 __m512 reciprocal(__m512 x) {
@@ -154,15 +154,15 @@ void pool_avx512(const float* k, const float* v, int rows, int d, int stride, fl
   }
 }
 
-void gate_avx512(const float* q, const float* pooled, int rows, int d, float* out) {
+void sigmoid_avx512(const float* x, int stride, int rows, int d, float* out) {
   const __m512 one = _mm512_set1_ps(1.0F);
   for (int r = 0; r < rows; ++r) {
+    const float* in = x + static_cast<std::ptrdiff_t>(r) * stride;
+    float* y = out + static_cast<std::ptrdiff_t>(r) * d;
     for (int c = 0; c < d; c += 16) {
       const __mmask16 m = lanes(d - c);
-      const std::ptrdiff_t i = static_cast<std::ptrdiff_t>(r) * d + c;
-      const __m512 e = exp16(_mm512_sub_ps(_mm512_setzero_ps(), _mm512_maskz_loadu_ps(m, q + i)));
-      _mm512_mask_storeu_ps(
-          out + i, m, _mm512_div_ps(_mm512_maskz_loadu_ps(m, pooled + c), _mm512_add_ps(one, e)));
+      const __m512 e = exp16(_mm512_sub_ps(_mm512_setzero_ps(), _mm512_maskz_loadu_ps(m, in + c)));
+      _mm512_mask_storeu_ps(y + c, m, _mm512_div_ps(one, _mm512_add_ps(one, e)));
     }
   }
 }

@@ -56,12 +56,6 @@ int widest(const std::vector<PackedLinear>& layers) {
   return w;
 }
 
-void sigmoid_in_place(Isa isa, float* y, std::size_t n) {
-  for (std::size_t i = 0; i < n; ++i) y[i] = -y[i];
-  exp_in_place(isa, y, n);
-  for (std::size_t i = 0; i < n; ++i) y[i] = 1.0F / (1.0F + y[i]);
-}
-
 }  // namespace
 
 // Per-thread buffers of one tile, grown on first use and reused by later calls.
@@ -150,30 +144,35 @@ void FastNetwork::self_boost(const float* geometry, const float* descriptors, in
   if (!layers_.empty()) layer_norm(input_norm_, x, rows);
 }
 
-// The queries of a tile, and its share of the AFT pool: per channel the largest key, the sum
-// of e^(key - largest) and of e^(key - largest) * value over the tile's rows.
-void FastNetwork::keys_values(std::size_t layer, const float* x, int rows, float* q,
+// A tile's gates sigmoid(query), and its share of the AFT pool: per channel the largest key,
+// the sum of e^(key - largest) and of e^(key - largest) * value over the tile's rows.
+void FastNetwork::keys_values(std::size_t layer, const float* x, int rows, float* gates,
                               float* pool_max, float* pool_sum, float* pool_acc, Scratch& s) const {
   const Layer& t = layers_[layer];
   const int d = config_.descriptor_dim;
   float* qkv = s.qkv.data();
   linear(isa_, t.query_key_value, x, rows, d, qkv, 3 * d, Activation::kNone);
-  for (int r = 0; r < rows; ++r) {
-    const float* row = qkv + static_cast<std::ptrdiff_t>(r) * 3 * d;
-    std::copy(row, row + d, q + static_cast<std::ptrdiff_t>(r) * d);
-  }
+  RowSteps::sigmoid(isa_, qkv, 3 * d, rows, d, gates);
   const float* keys = qkv + d;
   RowSteps::pool(isa_, keys, keys + d, rows, d, 3 * d, pool_max, pool_sum, pool_acc);
 }
 
-// The rest of the layer: sigmoid(q) gates the pool, projection, residual, norm, feed-forward.
-void FastNetwork::cross_boost(std::size_t layer, const float* pooled, const float* q, int rows,
-                              float* x, Scratch& s) const {
+// The rest of the layer: the gates times the pool, projection, residual, norm, feed-forward.
+// `pooled` is null when `proj` has the pool folded into its weights (float32).
+void FastNetwork::cross_boost(std::size_t layer, const PackedLinear& proj, const float* pooled,
+                              const float* gates, int rows, float* x, Scratch& s) const {
   const Layer& t = layers_[layer];
   const int d = config_.descriptor_dim;
-  float* gated = s.qkv.data();
-  RowSteps::gate(isa_, q, pooled, rows, d, gated);
-  linear(isa_, t.proj, gated, rows, d, x, d, Activation::kNone, x, d);
+  const float* in = gates;
+  if (pooled != nullptr) {
+    float* gated = s.qkv.data();
+    for (int r = 0; r < rows; ++r) {
+      const std::ptrdiff_t row = static_cast<std::ptrdiff_t>(r) * d;
+      for (int c = 0; c < d; ++c) gated[row + c] = gates[row + c] * pooled[c];
+    }
+    in = gated;
+  }
+  linear(isa_, proj, in, rows, d, x, d, Activation::kNone, x, d);
   layer_norm(t.attn_norm, x, rows);
   linear(isa_, t.ffn_in, x, rows, d, s.a.data(), t.ffn_in.out, Activation::kReLU);
   linear(isa_, t.ffn_out, s.a.data(), rows, t.ffn_in.out, x, d, Activation::kNone, x, d);
@@ -191,7 +190,7 @@ void FastNetwork::finish(const float* x, int rows, float* out) const {
       for (std::size_t i = 0; i < n; ++i) out[i] = std::max(out[i], 0.0F);
       break;
     case featurebooster::Activation::kSigmoid:
-      sigmoid_in_place(isa_, out, n);
+      RowSteps::sigmoid(isa_, out, w, rows, w, out);
       break;
     case featurebooster::Activation::kTanh:
       RowSteps::tanh(isa_, out, n);
@@ -212,15 +211,16 @@ void FastNetwork::forward(const float* geometry, const float* descriptors, int n
   const std::size_t dim = static_cast<std::size_t>(kTileRows) * d;
   // The image's activations, kept per calling thread between calls: fresh megabyte buffers
   // would be mapped and page-faulted on every boost.
-  thread_local std::vector<float> caller_x, caller_q;
+  thread_local std::vector<float> caller_x, caller_gates;
   // Named references: a thread_local named inside the workers' lambdas would be theirs.
   std::vector<float>& x = caller_x;
-  std::vector<float>& q = caller_q;
+  std::vector<float>& gates = caller_gates;
   const auto size = static_cast<std::size_t>(n) * d;
   if (x.size() < size) x.resize(size);
-  if (!layers_.empty() && q.size() < size) q.resize(size);
+  if (!layers_.empty() && gates.size() < size) gates.resize(size);
   const auto per_tile = static_cast<std::size_t>(tiles) * d;
-  std::vector<float> pool_max(per_tile), pool_sum(per_tile), pool_acc(per_tile), pooled(d);
+  std::vector<float> pool_max(per_tile), pool_sum(per_tile), pool_acc(per_tile), weight(per_tile);
+  std::vector<float> largest(d), sum(d), pooled(d);
   const auto run = [&](const std::function<void(int, int, Scratch&)>& body) {
     featurebooster::detail::parallel_for(static_cast<std::size_t>(tiles), threads,
                                          [&](std::size_t tile) {
@@ -235,7 +235,7 @@ void FastNetwork::forward(const float* geometry, const float* descriptors, int n
   };
   const auto keys_values_of = [&](std::size_t layer, int r0, int rows, Scratch& s) {
     const std::ptrdiff_t p = static_cast<std::ptrdiff_t>(r0 / kTileRows) * d;
-    keys_values(layer, rows_of(x, r0), rows, rows_of(q, r0), pool_max.data() + p,
+    keys_values(layer, rows_of(x, r0), rows, rows_of(gates, r0), pool_max.data() + p,
                 pool_sum.data() + p, pool_acc.data() + p, s);
   };
   const auto finish_tile = [&](int r0, int rows) {
@@ -250,21 +250,33 @@ void FastNetwork::forward(const float* geometry, const float* descriptors, int n
       keys_values_of(0, r0, rows, s);
     }
   });
+  // proj(gates * pooled) = (proj diag(pooled))(gates): in float32 the pool goes into a copy of
+  // the weights (d x d multiplies per layer) instead of into every row of the gates.
+  PackedLinear pooled_proj;
   for (std::size_t l = 0; l < layers_.size(); ++l) {
-    // Tiles' pools combined in tile order: the same sums whatever the thread count.
-    for (int c = 0; c < d; ++c) {
-      float largest = -std::numeric_limits<float>::infinity();
-      for (int t = 0; t < tiles; ++t) largest = std::max(largest, pool_max[t * d + c]);
-      float sum = 0.0F, acc = 0.0F;
-      for (int t = 0; t < tiles; ++t) {
-        const float w = std::exp(pool_max[t * d + c] - largest);
-        sum += pool_sum[t * d + c] * w;
-        acc += pool_acc[t * d + c] * w;
+    // Tiles' pools combined in tile order: the same sums whatever the thread count. Channels
+    // innermost and one exp_in_place: the other threads wait for this step.
+    std::fill(largest.begin(), largest.end(), -std::numeric_limits<float>::infinity());
+    for (int t = 0; t < tiles; ++t)
+      for (int c = 0; c < d; ++c) largest[c] = std::max(largest[c], pool_max[t * d + c]);
+    for (int t = 0; t < tiles; ++t)
+      for (int c = 0; c < d; ++c) weight[t * d + c] = pool_max[t * d + c] - largest[c];
+    exp_in_place(isa_, weight.data(), weight.size());
+    std::fill(sum.begin(), sum.end(), 0.0F);
+    std::fill(pooled.begin(), pooled.end(), 0.0F);
+    for (int t = 0; t < tiles; ++t) {
+      for (int c = 0; c < d; ++c) {
+        sum[c] += pool_sum[t * d + c] * weight[t * d + c];
+        pooled[c] += pool_acc[t * d + c] * weight[t * d + c];
       }
-      pooled[c] = acc / sum;
     }
+    for (int c = 0; c < d; ++c) pooled[c] /= sum[c];
+    const PackedLinear& proj = layers_[l].proj;
+    const bool folded = proj.precision == Precision::kFloat32;
+    if (folded) scale_inputs(proj, pooled.data(), pooled_proj);
     run([&](int r0, int rows, Scratch& s) {
-      cross_boost(l, pooled.data(), rows_of(q, r0), rows, rows_of(x, r0), s);
+      cross_boost(l, folded ? pooled_proj : proj, folded ? nullptr : pooled.data(),
+                  rows_of(gates, r0), rows, rows_of(x, r0), s);
       if (l + 1 < layers_.size()) {
         keys_values_of(l + 1, r0, rows, s);
       } else {

@@ -45,10 +45,10 @@ class FastNetwork {
 
   void self_boost(const float* geometry, const float* descriptors, int rows, float* x,
                   Scratch& s) const;
-  void keys_values(std::size_t layer, const float* x, int rows, float* q, float* pool_max,
+  void keys_values(std::size_t layer, const float* x, int rows, float* gates, float* pool_max,
                    float* pool_sum, float* pool_acc, Scratch& s) const;
-  void cross_boost(std::size_t layer, const float* pooled, const float* q, int rows, float* x,
-                   Scratch& s) const;
+  void cross_boost(std::size_t layer, const PackedLinear& proj, const float* pooled,
+                   const float* gates, int rows, float* x, Scratch& s) const;
   void finish(const float* x, int rows, float* out) const;
   void mlp(const std::vector<PackedLinear>& layers, const float* in, int in_stride, int rows,
            float* out, int out_stride, Scratch& s) const;

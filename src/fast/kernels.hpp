@@ -44,6 +44,9 @@ struct PackedLinear {
 };
 PackedLinear pack_linear(const float* weight, const float* bias, int out, int in,
                          Precision precision);
+// out = w with input k's weights multiplied by scale[k] (W diag(scale)), float32 only; out's
+// buffers are reused. A product of x diag(scale) becomes one of x alone.
+void scale_inputs(const PackedLinear& w, const float* scale, PackedLinear& out);
 
 enum class Activation { kNone, kReLU };
 

@@ -116,4 +116,19 @@ PackedLinear pack_linear(const float* weight, const float* bias, int out, int in
   return p;
 }
 
+void scale_inputs(const PackedLinear& w, const float* scale, PackedLinear& out) {
+  if (w.precision != Precision::kFloat32) throw Error("scale_inputs: float32 weights only");
+  out.in = w.in;
+  out.out = w.out;
+  out.in_padded = w.in_padded;
+  out.out_padded = w.out_padded;
+  out.precision = w.precision;
+  out.bias = w.bias;
+  out.f32.resize(w.f32.size());
+  for (int k = 0; k < w.in; ++k) {
+    const std::size_t row = index(k, w.out_padded, 0, 1);
+    for (int o = 0; o < w.out_padded; ++o) out.f32[row + o] = w.f32[row + o] * scale[k];
+  }
+}
+
 }  // namespace featurebooster::fast
