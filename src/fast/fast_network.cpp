@@ -111,15 +111,17 @@ FastNetwork::FastNetwork(const ModelConfig& config, const TensorMap& tensors, Pr
                 precision == Precision::kInt8 && !config.binary ? Precision::kFloat32 : precision);
 }
 
-// out (rows x width of the last layer) += mlp(in): ReLU between layers, none after the last.
+// out (rows x width of the last layer) = residual + mlp(in): ReLU between layers, none after
+// the last. residual has out's stride and may be out.
 void FastNetwork::mlp(const std::vector<PackedLinear>& layers, const float* in, int in_stride,
-                      int rows, float* out, int out_stride, Scratch& s) const {
+                      int rows, const float* residual, float* out, int out_stride,
+                      Scratch& s) const {
   const float* x = in;
   int x_stride = in_stride;
   for (std::size_t i = 0; i < layers.size(); ++i) {
     const PackedLinear& l = layers[i];
     if (i + 1 == layers.size()) {
-      linear(isa_, l, x, rows, x_stride, out, out_stride, Activation::kNone, out, out_stride);
+      linear(isa_, l, x, rows, x_stride, out, out_stride, Activation::kNone, residual, out_stride);
       return;
     }
     float* y = (i % 2 == 0) ? s.a.data() : s.b.data();
@@ -138,9 +140,12 @@ void FastNetwork::layer_norm(const Norm& norm, float* x, int rows) const {
 void FastNetwork::self_boost(const float* geometry, const float* descriptors, int rows, float* x,
                              Scratch& s) const {
   const int d = config_.descriptor_dim;
-  std::copy(descriptors, descriptors + static_cast<std::ptrdiff_t>(rows) * d, x);
-  if (!descriptor_encoder_.empty()) mlp(descriptor_encoder_, descriptors, d, rows, x, d, s);
-  mlp(keypoint_encoder_, geometry, config_.keypoint_dim, rows, x, d, s);
+  if (descriptor_encoder_.empty()) {
+    std::copy(descriptors, descriptors + static_cast<std::ptrdiff_t>(rows) * d, x);
+  } else {
+    mlp(descriptor_encoder_, descriptors, d, rows, descriptors, x, d, s);
+  }
+  mlp(keypoint_encoder_, geometry, config_.keypoint_dim, rows, x, x, d, s);
   if (!layers_.empty()) layer_norm(input_norm_, x, rows);
 }
 

@@ -51,7 +51,7 @@ class FastNetwork {
                    const float* gates, int rows, float* x, Scratch& s) const;
   void finish(const float* x, int rows, float* out) const;
   void mlp(const std::vector<PackedLinear>& layers, const float* in, int in_stride, int rows,
-           float* out, int out_stride, Scratch& s) const;
+           const float* residual, float* out, int out_stride, Scratch& s) const;
   void layer_norm(const Norm& norm, float* x, int rows) const;
 
   ModelConfig config_;
