@@ -424,6 +424,9 @@ void train(const TrainOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
   const int last = o.stop_at_step > 0 ? std::min(o.stop_at_step, o.steps) : o.steps;
   double largest_norm = 0.0;
+  // The distances' range: Hamming up to the bit count, 2 - 2 d.d' of unit vectors up to 4.
+  const double input_range = input_binary ? c.descriptor_dim : 4.0;
+  const double output_range = binary ? c.output_dim : 4.0;
   for (int step = start; step < last; ++step) {
     for (auto& group : optimiser.param_groups())
       static_cast<torch::optim::AdamWOptions&>(group.options()).lr(learning_rate(o, step));
@@ -440,21 +443,20 @@ void train(const TrainOptions& o) {
       if (!original.ap.defined()) {
         original =
             fb::pair_fastap(distances(p.first.descriptors, p.second.descriptors, input_binary),
-                            labels, input_binary ? c.descriptor_dim : 4.0, o.bins, o.symmetric);
+                            labels, input_range, o.bins, o.symmetric);
       }
       const torch::Tensor a = model->forward(p.first.geometry, p.first.descriptors);
       const torch::Tensor bb = model->forward(p.second.geometry, p.second.descriptors);
       const torch::Tensor d = distances(a, bb, binary);
-      const auto boosted =
-          fb::pair_fastap(d, labels, binary ? c.output_dim : 4.0, o.bins, o.symmetric);
+      const auto boosted = fb::pair_fastap(d, labels, output_range, o.bins, o.symmetric);
       torch::Tensor loss = fb::booster_loss(boosted, original, o.lambda);
       if (o.unmatched_weight > 0.0) {
         loss = loss + o.unmatched_weight *
                           fb::unmatched_penalty(d, labels, o.unmatched_margin, o.symmetric);
       }
       if (o.matching_weight > 0.0) {
-        loss = loss + o.matching_weight * fb::matching_nce(d, labels, binary ? c.output_dim : 4.0,
-                                                           o.matching_temperature);
+        loss = loss + o.matching_weight *
+                          fb::matching_nce(d, labels, output_range, o.matching_temperature);
       }
       loss = loss / o.batch_size;
       loss.backward();

@@ -48,12 +48,12 @@ __m512 reciprocal(__m512 x) {
 // within 128-bit blocks, then the blocks across; zero-masked forms for the reason above.
 __m512 sum_rows(const __m512 (&v)[16]) {
   __m512 pairs[8];
-  for (int i = 0; i < 8; ++i) {
+  for (std::size_t i = 0; i < 8; ++i) {
     pairs[i] = _mm512_add_ps(_mm512_maskz_unpacklo_ps(kAll, v[2 * i], v[2 * i + 1]),
                              _mm512_maskz_unpackhi_ps(kAll, v[2 * i], v[2 * i + 1]));
   }
   __m512 quads[4];
-  for (int i = 0; i < 4; ++i) {
+  for (std::size_t i = 0; i < 4; ++i) {
     const __m512 a = pairs[2 * i];
     const __m512 b = pairs[2 * i + 1];
     quads[i] = _mm512_add_ps(_mm512_maskz_shuffle_ps(kAll, a, b, _MM_SHUFFLE(1, 0, 1, 0)),
