@@ -67,6 +67,46 @@ struct FastNetwork::Scratch {
   }
 };
 
+// The AFT pool's per-tile partials (tile t's d channels at t * d): the largest key, the sum of
+// e^(key - largest) and of e^(key - largest) * value over the tile's rows.
+struct FastNetwork::Pools {
+  Pools(int tile_count, int d)
+      : tiles(tile_count),
+        width(d),
+        largest(static_cast<std::size_t>(tile_count) * d),
+        sum(largest.size()),
+        acc(largest.size()),
+        weight(largest.size()),
+        top(d),
+        total(d) {}
+
+  // pooled = sum of acc / sum of sum over the tiles, each rescaled to the largest key: combined
+  // in tile order, so the same whatever the thread count. Channels innermost and one
+  // exp_in_place: the other threads wait for this step.
+  void combine(Isa isa, float* pooled) {
+    const int d = width;
+    std::fill(top.begin(), top.end(), -std::numeric_limits<float>::infinity());
+    for (int t = 0; t < tiles; ++t)
+      for (int c = 0; c < d; ++c) top[c] = std::max(top[c], largest[t * d + c]);
+    for (int t = 0; t < tiles; ++t)
+      for (int c = 0; c < d; ++c) weight[t * d + c] = largest[t * d + c] - top[c];
+    exp_in_place(isa, weight.data(), weight.size());
+    std::fill(total.begin(), total.end(), 0.0F);
+    std::fill(pooled, pooled + d, 0.0F);
+    for (int t = 0; t < tiles; ++t) {
+      for (int c = 0; c < d; ++c) {
+        total[c] += sum[t * d + c] * weight[t * d + c];
+        pooled[c] += acc[t * d + c] * weight[t * d + c];
+      }
+    }
+    for (int c = 0; c < d; ++c) pooled[c] /= total[c];
+  }
+
+  int tiles, width;
+  std::vector<float> largest, sum, acc;
+  std::vector<float> weight, top, total;  // combine()'s buffers
+};
+
 bool FastNetwork::supports(const ModelConfig& config) {
   return config.attention == Attention::kAFT;
 }
@@ -223,9 +263,8 @@ void FastNetwork::forward(const float* geometry, const float* descriptors, int n
   const auto size = static_cast<std::size_t>(n) * d;
   if (x.size() < size) x.resize(size);
   if (!layers_.empty() && gates.size() < size) gates.resize(size);
-  const auto per_tile = static_cast<std::size_t>(tiles) * d;
-  std::vector<float> pool_max(per_tile), pool_sum(per_tile), pool_acc(per_tile), weight(per_tile);
-  std::vector<float> largest(d), sum(d), pooled(d);
+  Pools pools(tiles, d);
+  std::vector<float> pooled(d);
   const auto run = [&](const std::function<void(int, int, Scratch&)>& body) {
     featurebooster::detail::parallel_for(static_cast<std::size_t>(tiles), threads,
                                          [&](std::size_t tile) {
@@ -240,8 +279,8 @@ void FastNetwork::forward(const float* geometry, const float* descriptors, int n
   };
   const auto keys_values_of = [&](std::size_t layer, int r0, int rows, Scratch& s) {
     const std::ptrdiff_t p = static_cast<std::ptrdiff_t>(r0 / kTileRows) * d;
-    keys_values(layer, rows_of(x, r0), rows, rows_of(gates, r0), pool_max.data() + p,
-                pool_sum.data() + p, pool_acc.data() + p, s);
+    keys_values(layer, rows_of(x, r0), rows, rows_of(gates, r0), pools.largest.data() + p,
+                pools.sum.data() + p, pools.acc.data() + p, s);
   };
   const auto finish_tile = [&](int r0, int rows) {
     finish(rows_of(x, r0), rows, out + static_cast<std::ptrdiff_t>(r0) * config_.output_dim);
@@ -259,23 +298,7 @@ void FastNetwork::forward(const float* geometry, const float* descriptors, int n
   // the weights (d x d multiplies per layer) instead of into every row of the gates.
   PackedLinear pooled_proj;
   for (std::size_t l = 0; l < layers_.size(); ++l) {
-    // Tiles' pools combined in tile order: the same sums whatever the thread count. Channels
-    // innermost and one exp_in_place: the other threads wait for this step.
-    std::fill(largest.begin(), largest.end(), -std::numeric_limits<float>::infinity());
-    for (int t = 0; t < tiles; ++t)
-      for (int c = 0; c < d; ++c) largest[c] = std::max(largest[c], pool_max[t * d + c]);
-    for (int t = 0; t < tiles; ++t)
-      for (int c = 0; c < d; ++c) weight[t * d + c] = pool_max[t * d + c] - largest[c];
-    exp_in_place(isa_, weight.data(), weight.size());
-    std::fill(sum.begin(), sum.end(), 0.0F);
-    std::fill(pooled.begin(), pooled.end(), 0.0F);
-    for (int t = 0; t < tiles; ++t) {
-      for (int c = 0; c < d; ++c) {
-        sum[c] += pool_sum[t * d + c] * weight[t * d + c];
-        pooled[c] += pool_acc[t * d + c] * weight[t * d + c];
-      }
-    }
-    for (int c = 0; c < d; ++c) pooled[c] /= sum[c];
+    pools.combine(isa_, pooled.data());
     const PackedLinear& proj = layers_[l].proj;
     const bool folded = proj.precision == Precision::kFloat32;
     if (folded) scale_inputs(proj, pooled.data(), pooled_proj);
