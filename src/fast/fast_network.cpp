@@ -295,8 +295,10 @@ void FastNetwork::forward(const float* geometry, const float* descriptors, int n
     }
   });
   // proj(gates * pooled) = (proj diag(pooled))(gates): in float32 the pool goes into a copy of
-  // the weights (d x d multiplies per layer) instead of into every row of the gates.
-  PackedLinear pooled_proj;
+  // the weights (d x d multiplies per layer) instead of into every row of the gates. Kept per
+  // calling thread like x: ORB+Boost-B's copy is 256 KB.
+  thread_local PackedLinear caller_pooled_proj;
+  PackedLinear& pooled_proj = caller_pooled_proj;
   for (std::size_t l = 0; l < layers_.size(); ++l) {
     pools.combine(isa_, pooled.data());
     const PackedLinear& proj = layers_[l].proj;
