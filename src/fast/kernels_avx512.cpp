@@ -77,10 +77,13 @@ const float* x_row(const Block& b, int r) {
 template <int M, int NV>
 [[gnu::always_inline]] inline void store(const Block& b, int col, __m512 (&acc)[M][NV]) {
   const LinearArgs& a = *b.a;
+  // Unrolled, so that acc is read from its registers, not stored and reloaded.
+#pragma GCC unroll 4
   for (int j = 0; j < NV; ++j) {
     const int c = col + kLanes * j;
     const bool whole = b.w->out - c >= kLanes;
     const __mmask16 mask = lane_mask(b.w->out - c);
+#pragma GCC unroll 16
     for (int i = 0; i < M; ++i) {
       const std::ptrdiff_t row = b.row + i;
       __m512 v = acc[i][j];
@@ -116,6 +119,10 @@ struct F32 {
     for (int i = 0; i < M; ++i) x[i] = x_row(b, i);
     const float* wk = w.f32.data() + col;
     const int in = w.in;
+    // pack_linear() refuses in < 1: without this GCC keeps the accumulators on the stack for an
+    // empty loop, two extra stores and a load per accumulator and call.
+    if (in < 1) __builtin_unreachable();
+#pragma GCC unroll 4  // one pointer step per row for four inputs, not 8 adds per input
     for (int k = 0; k < in; ++k, wk += w.out_padded) {
       __m512 wv[NV];
       for (int j = 0; j < NV; ++j) wv[j] = _mm512_loadu_ps(wk + kLanes * std::ptrdiff_t{j});
@@ -215,6 +222,7 @@ struct Int8 {
     const std::int8_t* wk = w.i8.data() + static_cast<std::ptrdiff_t>(col) * 4;
     const std::ptrdiff_t w_step = static_cast<std::ptrdiff_t>(w.out_padded) * 4;
     const int quads = w.in_padded / 4;
+    if (quads < 1) __builtin_unreachable();  // as in F32: no accumulators on the stack
     for (int kq = 0; kq < quads; ++kq, wk += w_step) {
       __m512i wv[NV];
       for (int j = 0; j < NV; ++j) wv[j] = _mm512_loadu_si512(wk + kVecInt8 * j);
