@@ -51,12 +51,6 @@ fb::RowMatrixXf run_fast(const fast::FastNetwork& f, const fb::ModelConfig& c, c
   return out;
 }
 
-double bit_agreement(const fb::RowMatrixXf& a, const fb::RowMatrixXf& b) {
-  if (a.size() == 0) return 1.0;
-  return static_cast<double>(((a.array() >= 0.0F) == (b.array() >= 0.0F)).count()) /
-         static_cast<double>(a.size());
-}
-
 struct Case {
   const char* model;
   fast::Precision precision;
@@ -99,7 +93,7 @@ TEST(FastEngine, EveryBackendAndIsaMatchesTheReferenceAtAwkwardSizes) {
         ASSERT_EQ(got.rows(), n) << what;
         if (n == 0) continue;
         if (c.binary) {
-          EXPECT_GE(bit_agreement(got, want), k.min_bits) << what;
+          EXPECT_GE(fbtest::sign_agreement(got, want), k.min_bits) << what;
         }
         if (!c.binary || k.precision == fast::Precision::kFloat32) {
           EXPECT_LE((got - want).cwiseAbs().maxCoeff(), k.max_abs) << what;

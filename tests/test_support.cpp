@@ -46,6 +46,12 @@ featurebooster::RowMatrixXf uniform_matrix(Eigen::Index rows, Eigen::Index cols,
   return random_matrix(rows, cols, seed, std::uniform_real_distribution<float>(-1.0F, 1.0F));
 }
 
+double sign_agreement(const featurebooster::RowMatrixXf& a, const featurebooster::RowMatrixXf& b) {
+  if (a.size() == 0) return 1.0;
+  return static_cast<double>(((a.array() >= 0.0F) == (b.array() >= 0.0F)).count()) /
+         static_cast<double>(a.size());
+}
+
 std::string temp_dir(const std::string& name) {
   const fs::path dir = fs::path(FEATUREBOOSTER_TEST_TMP) / name;
   fs::remove_all(dir);

@@ -26,6 +26,9 @@ bool shared_has(const std::string& relative);
 featurebooster::RowMatrixXf gaussian_matrix(Eigen::Index rows, Eigen::Index cols, unsigned seed,
                                             float scale);
 featurebooster::RowMatrixXf uniform_matrix(Eigen::Index rows, Eigen::Index cols, unsigned seed);
+// The fraction of entries of two same-shaped matrices on the same side of zero (1 when empty):
+// the bits a binary output would keep.
+double sign_agreement(const featurebooster::RowMatrixXf& a, const featurebooster::RowMatrixXf& b);
 
 // A fresh empty directory under the build tree's temporary folder.
 std::string temp_dir(const std::string& name);

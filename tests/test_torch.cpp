@@ -1,6 +1,7 @@
 // The trainer's LibTorch model and loss: equal to the native engine, correct gradients, learns.
 #include <torch/torch.h>
 
+#include <Eigen/LU>
 #include <random>
 
 #include "fastap.hpp"
@@ -253,4 +254,42 @@ TEST(WarmStart, OrbStartsWithItsOwnBits) {
   const fb::RowMatrixXf d = fbtest::gaussian_matrix(50, 256, 2, 1.0F).array().sign().matrix();
   const fb::Booster booster = fb::Booster::from_tensors(c, fb::raw_descriptor_start(c, 3));
   EXPECT_EQ(fb::pack_signs(booster.boost(g, d)), fb::pack_signs(d));
+}
+
+// Every trunk tensor is the float model's; final_proj = R W and its bias R b for unit rows R, so
+// the start's bits are the signs of the float model's descriptors projected by R.
+TEST(WarmStart, BinaryStartIsASignProjectionOfAFloatModel) {
+  const fb::ModelConfig f = fb::registry_model("SIFT+Boost-F");
+  const fb::ModelConfig b = fb::registry_model("SIFT+Boost-B");
+  const fb::TensorMap float_tensors = fb::random_weights(f, 7);
+  const fb::TensorMap t = fb::binary_start_from_float(b, f, float_tensors, 3);
+  for (const auto& [name, tensor] : t) {
+    if (name.rfind("final_proj.", 0) != 0) EXPECT_EQ(tensor.data, float_tensors.at(name).data);
+  }
+  const auto matrix = [](const fb::Tensor& m) {
+    return Eigen::Map<const fb::RowMatrixXf>(m.data.data(), m.shape[0], m.shape[1]);
+  };
+  const fb::RowMatrixXf w = matrix(float_tensors.at("final_proj.weight"));
+  const fb::RowMatrixXf r = matrix(t.at("final_proj.weight")) * w.inverse();
+  ASSERT_EQ(r.rows(), 256);
+  EXPECT_LE((r.rowwise().norm().array() - 1.0F).abs().maxCoeff(), 1e-3F);
+  const Eigen::Map<const Eigen::VectorXf> bias(float_tensors.at("final_proj.bias").data.data(),
+                                               128);
+  const Eigen::Map<const Eigen::VectorXf> projected(t.at("final_proj.bias").data.data(), 256);
+  EXPECT_LE((r * bias - projected).cwiseAbs().maxCoeff(), 1e-4F);
+
+  const fb::RowMatrixXf g = fbtest::gaussian_matrix(60, 4, 1, 0.5F);
+  fb::RowMatrixXf d = fbtest::gaussian_matrix(60, 128, 2, 0.2F).cwiseAbs();
+  d.rowwise().normalize();
+  const fb::RowMatrixXf floats = fb::Booster::from_tensors(f, float_tensors).boost(g, d);
+  const fb::RowMatrixXf boosted = fb::Booster::from_tensors(b, t).boost(g, d);
+  EXPECT_GE(fbtest::sign_agreement(boosted, floats * r.transpose()), 0.999);
+}
+
+TEST(WarmStart, BinaryStartRefusesAnotherTrunk) {
+  const fb::ModelConfig orb = fb::registry_model("ORB+Boost-B");
+  const fb::ModelConfig f = fb::registry_model("SIFT+Boost-F");
+  const fb::ModelConfig b = fb::registry_model("SIFT+Boost-B");
+  EXPECT_THROW(fb::binary_start_from_float(orb, f, fb::random_weights(f, 1), 0), fb::Error);
+  EXPECT_THROW(fb::binary_start_from_float(b, b, fb::random_weights(b, 1), 0), fb::Error);
 }

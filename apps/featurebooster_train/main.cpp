@@ -48,7 +48,8 @@ struct TrainOptions {
   double matching_weight = 0.0, matching_temperature = 0.02;  // see matching_nce()
   unsigned seed = 0;
   bool resume = false;
-  // raw: raw_descriptor_start(); random: random_weights(); a .safetensors path: fine-tune it
+  // raw: raw_descriptor_start(); random: random_weights(); a .safetensors path: fine-tune it, or
+  // for a binary configuration a float model of the same trunk (binary_start_from_float())
   std::string init = "raw";
   std::string sequences_path;        // set: write the held-out images as HPatches sequences, exit
   std::string validation_sequences;  // set: validate on these sequences' pairs (1, k) instead
@@ -391,7 +392,12 @@ void train(const TrainOptions& o) {
   } else if (o.init == "random") {
     model->import_tensors(fb::random_weights(c, o.seed));
   } else if (fs::path(o.init).extension() == ".safetensors") {
-    model->import_tensors(fb::read_safetensors(o.init).tensors);  // shapes checked there
+    const fb::LoadedModel start = fb::load_model(o.init);
+    if (c.binary && !start.config.binary) {
+      model->import_tensors(fb::binary_start_from_float(c, start.config, start.tensors, o.seed));
+    } else {
+      model->import_tensors(start.tensors);  // shapes checked there
+    }
   } else {
     throw fb::Error("--init is raw, random or a .safetensors model to fine-tune, not '" + o.init +
                     "'");
@@ -571,8 +577,10 @@ int main(int argc, char** argv) {
   app.add_option("--stop_at_step", o.stop_at_step,
                  "Stop (with a checkpoint) at this step; --resume continues the same schedule");
   app.add_option("--init", o.init,
-                 "Start: raw (the raw descriptor, see warm_start.hpp), random weights, or a "
-                 ".safetensors model of the same configuration to fine-tune")
+                 "Start: raw (the raw descriptor, see warm_start.hpp), random weights, a "
+                 ".safetensors model of the same configuration to fine-tune, or for a binary "
+                 "configuration a float model of the same trunk (its output's sign random "
+                 "projections)")
       ->capture_default_str();
   app.add_option("--write_sequences", o.sequences_path,
                  "Write the held-out images as HPatches sequences here and exit");

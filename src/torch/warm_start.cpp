@@ -5,6 +5,8 @@
 #include <random>
 #include <string>
 
+#include "featurebooster/error.hpp"
+
 namespace featurebooster {
 namespace {
 
@@ -45,6 +47,18 @@ void encode_sum_along(TensorMap& t, std::size_t hidden_layers, const Eigen::Vect
   RowMap last = weight_of(t, linear_name(mlp, hidden_layers));
   last.col(0) = carrier;
   last.col(1) = -carrier;
+}
+
+// rows x cols, each row a unit vector of Gaussian direction: sign(R y) is an LSH of y's angle.
+RowMatrixXf random_unit_rows(Eigen::Index rows, Eigen::Index cols, unsigned seed) {
+  std::mt19937 rng(seed + 1U);
+  std::normal_distribution<float> gauss(0.0F, 1.0F);
+  RowMatrixXf random(rows, cols);
+  for (Eigen::Index r = 0; r < rows; ++r) {
+    for (Eigen::Index c = 0; c < cols; ++c) random(r, c) = gauss(rng);
+    random.row(r).normalize();
+  }
+  return random;
 }
 
 }  // namespace
@@ -103,16 +117,44 @@ TensorMap raw_descriptor_start(const ModelConfig& config, unsigned seed,
   if (proj.rows() == proj.cols()) {
     proj = restore;
   } else {
-    std::mt19937 rng(seed + 1U);
-    std::normal_distribution<float> gauss(0.0F, 1.0F);
-    RowMatrixXf random(proj.rows(), proj.cols());
-    for (Eigen::Index r = 0; r < random.rows(); ++r) {
-      for (Eigen::Index c = 0; c < random.cols(); ++c) random(r, c) = gauss(rng);
-      random.row(r).normalize();
-    }
-    proj = random * restore;
+    proj = random_unit_rows(proj.rows(), proj.cols(), seed) * restore;
   }
   fill(t, "final_proj.bias", 0.0F);
+  return t;
+}
+
+TensorMap binary_start_from_float(const ModelConfig& binary, const ModelConfig& float_config,
+                                  const TensorMap& float_tensors, unsigned seed) {
+  const std::string what = "a binary start from '" + float_config.name + "'";
+  if (!binary.binary || float_config.binary || float_config.last_activation != Activation::kNone) {
+    throw Error(what +
+                ": needs a binary configuration and a float model without a last activation");
+  }
+  if (float_config.descriptor_input != binary.descriptor_input ||
+      float_config.attention != binary.attention) {
+    throw Error(what + ": its inputs or attention differ from '" + binary.name + "'");
+  }
+  TensorMap t = random_weights(binary, seed);
+  if (float_tensors.size() != t.size()) throw Error(what + ": the trunks differ");
+  for (auto& [name, tensor] : t) {
+    const auto it = float_tensors.find(name);
+    if (it == float_tensors.end()) throw Error(what + ": it lacks '" + name + "'");
+    if (name.rfind("final_proj.", 0) == 0) continue;
+    if (it->second.shape != tensor.shape) throw Error(what + ": '" + name + "' differs in shape");
+    tensor = it->second;
+  }
+  const Tensor& w = float_tensors.at("final_proj.weight");
+  const Tensor& b = float_tensors.at("final_proj.bias");
+  if (w.shape.size() != 2 || w.shape[1] != t.at("final_proj.weight").shape[1] ||
+      b.shape != std::vector<std::int64_t>{w.shape[0]}) {
+    throw Error(what + ": its final projection does not fit");
+  }
+  const Eigen::Map<const RowMatrixXf> weight(w.data.data(), w.shape[0], w.shape[1]);
+  const Eigen::Map<const Eigen::VectorXf> bias(b.data.data(), w.shape[0]);
+  const RowMatrixXf random = random_unit_rows(binary.output_dim, w.shape[0], seed);
+  weight_of(t, "final_proj") = random * weight;
+  Eigen::Map<Eigen::VectorXf>(t.at("final_proj.bias").data.data(), binary.output_dim) =
+      random * bias;
   return t;
 }
 

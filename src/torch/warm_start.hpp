@@ -27,6 +27,14 @@ namespace featurebooster {
 TensorMap raw_descriptor_start(const ModelConfig& config, unsigned seed,
                                const RowMatrixXf& sample = RowMatrixXf());
 
+// A binary configuration's start from a trained float model of the same trunk (the same
+// encoders and layers; float output, no last activation): every tensor is kept and the final
+// projection is followed by the sign random projections of raw_descriptor_start(), so the start's
+// bits are a locality-sensitive hash of the float model's descriptors and its Hamming distances
+// estimate their angles. Throws featurebooster::Error when the trunks differ.
+TensorMap binary_start_from_float(const ModelConfig& binary, const ModelConfig& float_config,
+                                  const TensorMap& float_tensors, unsigned seed);
+
 // The unit direction, orthogonal to the all-ones vector, in which the centred rows of `sample`
 // vary least; an alternating +-1/sqrt(dim) vector for an empty sample.
 Eigen::VectorXf least_varying_direction(const RowMatrixXf& sample, int dim);
