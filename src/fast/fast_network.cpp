@@ -143,12 +143,12 @@ FastNetwork::FastNetwork(const ModelConfig& config, const TensorMap& tensors, Pr
     t.ffn_norm = norm(p + ".ffn.layer_norm");
     layers_.push_back(std::move(t));
   }
-  // An int8 final projection's rounding lands directly in a float descriptor (SIFT+Boost-F on
-  // boat: 0.7 MMA@3 points below float32, 0.2 with this layer in float32); binary outputs keep
-  // only its signs, so they take the precision.
-  final_proj_ =
-      linear_of(tensors, "final_proj",
-                precision == Precision::kInt8 && !config.binary ? Precision::kFloat32 : precision);
+  // An int8 final projection's rounding lands directly in the output: in a float descriptor
+  // (SIFT+Boost-F on boat: 0.7 MMA@3 points below float32, 0.2 with this layer in float32) and
+  // in the bits whose pre-activation is near zero (ORB+Boost-B: 0.5-0.7 points, 0.1-0.5 with
+  // it in float32). It is 2.5 % of ORB+Boost-B's multiply-adds.
+  final_proj_ = linear_of(tensors, "final_proj",
+                          precision == Precision::kInt8 ? Precision::kFloat32 : precision);
 }
 
 // out (rows x width of the last layer) = residual + mlp(in): ReLU between layers, none after
