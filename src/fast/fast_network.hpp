@@ -22,7 +22,8 @@ class FastNetwork {
   // `tensors` must already have been checked by the reference Network (names, shapes).
   // Reduced precision applies to the descriptor-width products (descriptor encoder,
   // attention, feed-forward, final projection) and to the geometry encoder after its first
-  // layer, which reads the raw geometry and stays float32.
+  // layer, which reads the raw geometry and stays float32; int8 keeps the final projection
+  // in float32 too (its rounding would land directly in the output).
   FastNetwork(const ModelConfig& config, const TensorMap& tensors, Precision precision, Isa isa);
 
   // Row-major geometry n x keypoint_dim, descriptors n x descriptor_dim -> out n x output_dim.
