@@ -31,14 +31,20 @@ std::string precision_name(Precision precision);
 //   interleaved per output (the vpdpbusd layout), in padded to a multiple of 4, plus the
 //   column sums needed for unsigned activations; activations are quantised per row
 //   (max |x| / 127, offset by 128) inside the kernel.
+// Every precision stores its weights in panels of kPanel outputs: panel p (outputs 16p to
+// 16p + 15) holds all of their inputs, one group (1 float, 2 bf16, 4 int8) after another, so a
+// kernel walking the inputs for a column strip reads its weights as sequential streams (against
+// one out_padded row per input: float32 boosts 3-6 % faster).
+inline constexpr int kPanel = 16;
+
 struct PackedLinear {
   int in = 0, out = 0;
   int in_padded = 0, out_padded = 0;
   Precision precision = Precision::kFloat32;
   std::vector<float> bias;               // out_padded, zeros in the padding
-  std::vector<float> f32;                // kFloat32: in x out_padded
-  std::vector<std::uint16_t> bf16;       // kBFloat16: (in_padded / 2) x out_padded x 2
-  std::vector<std::int8_t> i8;           // kInt8: (in_padded / 4) x out_padded x 4
+  std::vector<float> f32;                // kFloat32: panels of in x 16
+  std::vector<std::uint16_t> bf16;       // kBFloat16: panels of (in_padded / 2) x 16 x 2
+  std::vector<std::int8_t> i8;           // kInt8: panels of (in_padded / 4) x 16 x 4
   std::vector<float> scale;              // kInt8: out_padded, per output channel
   std::vector<std::int32_t> column_sum;  // kInt8: out_padded, sum over inputs of the int8 weights
 };

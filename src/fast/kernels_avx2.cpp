@@ -81,9 +81,9 @@ struct F32 {
     init_bias<M>(w, col, acc);
     const float* x[M];
     for (int i = 0; i < M; ++i) x[i] = x_row(b, i);
-    const float* wk = w.f32.data() + col;
     const int in = w.in;
-    for (int k = 0; k < in; ++k, wk += w.out_padded) {
+    const float* wk = w.f32.data() + panel_index(in, col, 0, 1);  // the strip is one panel
+    for (int k = 0; k < in; ++k, wk += kPanel) {
       const __m256 w0 = _mm256_loadu_ps(wk);
       const __m256 w1 = _mm256_loadu_ps(wk + kLanes);
       for (int i = 0; i < M; ++i) {
@@ -130,10 +130,9 @@ struct Bf16 {
     __m256 acc[M][kVecs];
     init_bias<M>(w, col, acc);
     const __m256i high = _mm256_set1_epi32(static_cast<int>(0xFFFF0000U));
-    const std::uint16_t* wk = w.bf16.data() + static_cast<std::ptrdiff_t>(col) * 2;
-    const std::ptrdiff_t w_step = static_cast<std::ptrdiff_t>(w.out_padded) * 2;
     const int in = w.in_padded;
-    for (int k = 0; k < in; k += 2, wk += w_step) {
+    const std::uint16_t* wk = w.bf16.data() + panel_index(in / 2, col, 0, 2);
+    for (int k = 0; k < in; k += 2, wk += std::ptrdiff_t{kPanel} * 2) {
       __m256 even[kVecs];
       __m256 odd[kVecs];
       for (int j = 0; j < kVecs; ++j) {
@@ -225,10 +224,9 @@ struct Int8 {
     for (int i = 0; i < M; ++i) {
       for (int j = 0; j < kVecs; ++j) acc[i][j] = _mm256_setzero_si256();
     }
-    const std::int8_t* wk = w.i8.data() + static_cast<std::ptrdiff_t>(col) * 4;
-    const std::ptrdiff_t w_step = static_cast<std::ptrdiff_t>(w.out_padded) * 4;
     const int quads = w.in_padded / 4;
-    for (int kq = 0; kq < quads; ++kq, wk += w_step) {
+    const std::int8_t* wk = w.i8.data() + panel_index(quads, col, 0, 4);
+    for (int kq = 0; kq < quads; ++kq, wk += std::ptrdiff_t{kPanel} * 4) {
       __m256i wv[kVecs];
       for (int j = 0; j < kVecs; ++j) {
         wv[j] = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(wk + kVecInt8 * j));

@@ -117,15 +117,17 @@ struct F32 {
     }
     const float* x[M];
     for (int i = 0; i < M; ++i) x[i] = x_row(b, i);
-    const float* wk = w.f32.data() + col;
     const int in = w.in;
+    // Vector j's weights: the next panel, one sequential stream per vector.
+    const auto panel = static_cast<std::ptrdiff_t>(in) * kPanel;
+    const float* wk = w.f32.data() + panel_index(in, col, 0, 1);
     // pack_linear() refuses in < 1: without this GCC keeps the accumulators on the stack for an
     // empty loop, two extra stores and a load per accumulator and call.
     if (in < 1) __builtin_unreachable();
 #pragma GCC unroll 4  // one pointer step per row for four inputs, not 8 adds per input
-    for (int k = 0; k < in; ++k, wk += w.out_padded) {
+    for (int k = 0; k < in; ++k, wk += kPanel) {
       __m512 wv[NV];
-      for (int j = 0; j < NV; ++j) wv[j] = _mm512_loadu_ps(wk + kLanes * std::ptrdiff_t{j});
+      for (int j = 0; j < NV; ++j) wv[j] = _mm512_loadu_ps(wk + panel * j);
       for (int i = 0; i < M; ++i) {
         const __m512 xv = _mm512_set1_ps(x[i][k]);
         for (int j = 0; j < NV; ++j) acc[i][j] = _mm512_fmadd_ps(xv, wv[j], acc[i][j]);
@@ -160,12 +162,12 @@ struct Bf16 {
       const __m512 bias = _mm512_loadu_ps(w.bias.data() + col + kLanes * std::ptrdiff_t{j});
       for (int i = 0; i < M; ++i) acc[i][j] = bias;
     }
-    const std::uint16_t* wk = w.bf16.data() + static_cast<std::ptrdiff_t>(col) * 2;
-    const std::ptrdiff_t w_step = static_cast<std::ptrdiff_t>(w.out_padded) * 2;
     const int pairs = w.in_padded / 2;
-    for (int kp = 0; kp < pairs; ++kp, wk += w_step) {
+    const auto panel = static_cast<std::ptrdiff_t>(pairs) * kVecBf16;
+    const std::uint16_t* wk = w.bf16.data() + panel_index(pairs, col, 0, 2);
+    for (int kp = 0; kp < pairs; ++kp, wk += kVecBf16) {
       __m512i wv[NV];
-      for (int j = 0; j < NV; ++j) wv[j] = _mm512_loadu_si512(wk + kVecBf16 * j);
+      for (int j = 0; j < NV; ++j) wv[j] = _mm512_loadu_si512(wk + panel * j);
       for (int i = 0; i < M; ++i) {
         const __m512i xv = _mm512_set1_epi32(b.packed[i * b.packed_stride + kp]);
         for (int j = 0; j < NV; ++j) acc[i][j] = dpbf16(acc[i][j], xv, wv[j]);
@@ -219,13 +221,13 @@ struct Int8 {
     for (int i = 0; i < M; ++i) {
       for (int j = 0; j < NV; ++j) acc[i][j] = _mm512_setzero_si512();
     }
-    const std::int8_t* wk = w.i8.data() + static_cast<std::ptrdiff_t>(col) * 4;
-    const std::ptrdiff_t w_step = static_cast<std::ptrdiff_t>(w.out_padded) * 4;
     const int quads = w.in_padded / 4;
+    const auto panel = static_cast<std::ptrdiff_t>(quads) * kVecInt8;
+    const std::int8_t* wk = w.i8.data() + panel_index(quads, col, 0, 4);
     if (quads < 1) __builtin_unreachable();  // as in F32: no accumulators on the stack
-    for (int kq = 0; kq < quads; ++kq, wk += w_step) {
+    for (int kq = 0; kq < quads; ++kq, wk += kVecInt8) {
       __m512i wv[NV];
-      for (int j = 0; j < NV; ++j) wv[j] = _mm512_loadu_si512(wk + kVecInt8 * j);
+      for (int j = 0; j < NV; ++j) wv[j] = _mm512_loadu_si512(wk + panel * j);
       for (int i = 0; i < M; ++i) {
         const __m512i xv = _mm512_set1_epi32(b.packed[i * b.packed_stride + kq]);
         for (int j = 0; j < NV; ++j) acc[i][j] = dpbusd(acc[i][j], xv, wv[j]);

@@ -9,8 +9,8 @@
 namespace featurebooster::fast::detail {
 namespace {
 
-// Columns per block: a multiple of every out_padded, small enough to stay in registers.
-constexpr int kCols = 16;
+// Columns per block: one weight panel, a multiple of every out_padded, in registers.
+constexpr int kCols = kPanel;
 
 // y = act(acc) (+ residual) for one row block; reads residual before writing y (may alias).
 void store(const LinearArgs& a, int row, int col, int out, const float* acc) {
@@ -38,7 +38,7 @@ void linear_f32(const PackedLinear& w, const LinearArgs& a) {
       float acc[kCols];
       for (int j = 0; j < kCols; ++j) acc[j] = w.bias[col + j];
       for (int k = 0; k < w.in; ++k) {
-        const float* wk = w.f32.data() + static_cast<std::size_t>(k) * w.out_padded + col;
+        const float* wk = w.f32.data() + panel_index(w.in, col, k, 1);
         for (int j = 0; j < kCols; ++j) acc[j] += x[k] * wk[j];
       }
       store(a, r, col, w.out, acc);
@@ -55,8 +55,7 @@ void linear_bf16(const PackedLinear& w, const LinearArgs& a) {
       float acc[kCols];
       for (int j = 0; j < kCols; ++j) acc[j] = w.bias[col + j];
       for (int k = 0; k < w.in_padded; k += 2) {
-        const std::uint16_t* wk =
-            w.bf16.data() + (static_cast<std::size_t>(k / 2) * w.out_padded + col) * 2;
+        const std::uint16_t* wk = w.bf16.data() + panel_index(w.in_padded / 2, col, k / 2, 2);
         for (std::ptrdiff_t j = 0; j < kCols; ++j) {
           acc[j] += xb[k] * from_bf16(wk[2 * j]) + xb[k + 1] * from_bf16(wk[2 * j + 1]);
         }
@@ -76,8 +75,7 @@ void linear_int8(const PackedLinear& w, const LinearArgs& a) {
     for (int col = 0; col < w.out; col += kCols) {
       std::int32_t iacc[kCols] = {};
       for (int k = 0; k < w.in_padded; ++k) {
-        const std::int8_t* wk =
-            w.i8.data() + (static_cast<std::size_t>(k / 4) * w.out_padded + col) * 4 + k % 4;
+        const std::int8_t* wk = w.i8.data() + panel_index(w.in_padded / 4, col, k / 4, 4) + k % 4;
         for (std::ptrdiff_t j = 0; j < kCols; ++j) iacc[j] += q[k] * wk[4 * j];
       }
       float acc[kCols];

@@ -64,6 +64,12 @@ inline std::uint8_t int8_quantise(float x, float inverse_scale) {
   return static_cast<std::uint8_t>(std::clamp(q, -127L, 127L) + 128);
 }
 
+// Where input group g of output column col starts, in panels of `groups` groups of `group`
+// values each (PackedLinear's layout).
+inline std::size_t panel_index(int groups, int col, int g, int group) {
+  return ((static_cast<std::size_t>(col / kPanel) * groups + g) * kPanel + col % kPanel) * group;
+}
+
 inline int round_up(int value, int multiple) {
   return (value + multiple - 1) / multiple * multiple;
 }

@@ -24,7 +24,7 @@ void pack_f32(const float* weight, PackedLinear& p) {
   p.f32.assign(static_cast<std::size_t>(p.in) * p.out_padded, 0.0F);
   for (int o = 0; o < p.out; ++o) {
     for (int k = 0; k < p.in; ++k)
-      p.f32[index(k, p.out_padded, o, 1)] = weight[index(o, p.in, k, 1)];
+      p.f32[detail::panel_index(p.in, o, k, 1)] = weight[index(o, p.in, k, 1)];
   }
 }
 
@@ -32,7 +32,7 @@ void pack_bf16(const float* weight, PackedLinear& p) {
   p.bf16.assign(static_cast<std::size_t>(p.in_padded) * p.out_padded, 0);
   for (int o = 0; o < p.out; ++o) {
     for (int k = 0; k < p.in; ++k) {
-      p.bf16[index(k / 2, p.out_padded, o, 2) + k % 2] =
+      p.bf16[detail::panel_index(p.in_padded / 2, o, k / 2, 2) + k % 2] =
           detail::to_bf16(weight[index(o, p.in, k, 1)]);
     }
   }
@@ -50,7 +50,7 @@ void pack_int8(const float* weight, PackedLinear& p) {
     p.scale[o] = scale;
     for (int k = 0; k < p.in; ++k) {
       const long q = std::clamp(std::lrint(row[k] / scale), -127L, 127L);
-      p.i8[index(k / 4, p.out_padded, o, 4) + k % 4] = static_cast<std::int8_t>(q);
+      p.i8[detail::panel_index(p.in_padded / 4, o, k / 4, 4) + k % 4] = static_cast<std::int8_t>(q);
       p.column_sum[o] += static_cast<std::int32_t>(q);
     }
   }
@@ -125,9 +125,11 @@ void scale_inputs(const PackedLinear& w, const float* scale, PackedLinear& out) 
   out.precision = w.precision;
   out.bias = w.bias;
   out.f32.resize(w.f32.size());
-  for (int k = 0; k < w.in; ++k) {
-    const std::size_t row = index(k, w.out_padded, 0, 1);
-    for (int o = 0; o < w.out_padded; ++o) out.f32[row + o] = w.f32[row + o] * scale[k];
+  for (int o = 0; o < w.out_padded; o += kPanel) {
+    for (int k = 0; k < w.in; ++k) {
+      const std::size_t first = detail::panel_index(w.in, o, k, 1);
+      for (int j = 0; j < kPanel; ++j) out.f32[first + j] = w.f32[first + j] * scale[k];
+    }
   }
 }
 
