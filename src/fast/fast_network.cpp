@@ -24,9 +24,10 @@ PackedLinear linear_of(const TensorMap& t, const std::string& prefix, Precision 
 }
 
 // query, key and value as one linear of 3x the width: their shared input is read (and, for
-// reduced precision, converted) once per row block instead of three times.
+// reduced precision, converted) once per row block instead of three times. For linear_aft()
+// the outputs go in aft_output_order().
 PackedLinear fused_linear_of(const TensorMap& t, const std::vector<std::string>& prefixes,
-                             Precision precision) {
+                             Precision precision, bool aft_order) {
   std::vector<float> weight, bias;
   int out = 0;
   int in = 0;
@@ -37,6 +38,16 @@ PackedLinear fused_linear_of(const TensorMap& t, const std::vector<std::string>&
     bias.insert(bias.end(), b.data.begin(), b.data.end());
     out += static_cast<int>(w.shape[0]);
     in = static_cast<int>(w.shape[1]);
+  }
+  if (aft_order) {
+    std::vector<float> ordered_weight, ordered_bias;
+    for (const int o : aft_output_order(out / 3)) {
+      const auto row = weight.begin() + static_cast<std::ptrdiff_t>(o) * in;
+      ordered_weight.insert(ordered_weight.end(), row, row + in);
+      ordered_bias.push_back(bias[o]);
+    }
+    weight.swap(ordered_weight);
+    bias.swap(ordered_bias);
   }
   return pack_linear(weight.data(), bias.data(), out, in, precision);
 }
@@ -113,7 +124,10 @@ bool FastNetwork::supports(const ModelConfig& config) {
 
 FastNetwork::FastNetwork(const ModelConfig& config, const TensorMap& tensors, Precision precision,
                          Isa isa)
-    : config_(config), precision_(precision), isa_(isa) {
+    : config_(config),
+      precision_(precision),
+      isa_(isa),
+      fused_aft_(aft_fusable(isa, config.descriptor_dim)) {
   if (!supports(config)) throw Error("the fast engine runs attention-free (AFT) models only");
   if (!isa_supported(isa) || !precision_supported(isa, precision)) {
     throw Error(precision_name(precision) + " is not available on " + isa_name(isa) +
@@ -135,7 +149,7 @@ FastNetwork::FastNetwork(const ModelConfig& config, const TensorMap& tensors, Pr
     const std::string p = "attn_proj.layers." + std::to_string(l);
     Layer t;
     t.query_key_value = fused_linear_of(
-        tensors, {p + ".attn.query", p + ".attn.key", p + ".attn.value"}, precision);
+        tensors, {p + ".attn.query", p + ".attn.key", p + ".attn.value"}, precision, fused_aft_);
     t.proj = linear_of(tensors, p + ".attn.proj", precision);
     t.ffn_in = linear_of(tensors, p + ".ffn.mlp.0", precision);
     t.ffn_out = linear_of(tensors, p + ".ffn.mlp.2", precision);
@@ -195,6 +209,13 @@ void FastNetwork::keys_values(std::size_t layer, const float* x, int rows, float
                               float* pool_max, float* pool_sum, float* pool_acc, Scratch& s) const {
   const Layer& t = layers_[layer];
   const int d = config_.descriptor_dim;
+  if (fused_aft_) {
+    std::fill(pool_max, pool_max + d, -std::numeric_limits<float>::infinity());
+    std::fill(pool_sum, pool_sum + d, 0.0F);
+    std::fill(pool_acc, pool_acc + d, 0.0F);
+    linear_aft(isa_, t.query_key_value, x, rows, d, d, {gates, pool_max, pool_sum, pool_acc});
+    return;
+  }
   float* qkv = s.qkv.data();
   linear(isa_, t.query_key_value, x, rows, d, qkv, 3 * d, Activation::kNone);
   RowSteps::sigmoid(isa_, qkv, 3 * d, rows, d, gates);

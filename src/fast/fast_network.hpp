@@ -58,6 +58,7 @@ class FastNetwork {
   ModelConfig config_;
   Precision precision_;
   Isa isa_;
+  bool fused_aft_;  // the AFT step in the query/key/value product's epilogue (linear_aft)
   std::vector<PackedLinear> keypoint_encoder_, descriptor_encoder_;
   Norm input_norm_;
   std::vector<Layer> layers_;

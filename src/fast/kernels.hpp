@@ -63,4 +63,29 @@ void linear(Isa isa, const PackedLinear& w, const float* x, int rows, int x_stri
             int y_stride, Activation activation, const float* residual = nullptr,
             int residual_stride = 0);
 
+// The AFT step of one tile straight from its query/key/value product, without storing the
+// product: gates = sigmoid(query) (rows x d, contiguous) and the tile's running pool, per
+// channel: the largest key so far, sum of e^(key - largest) and of e^(key - largest) * value.
+// The pool must start at (-inf, 0, 0) for a tile; each call folds its rows in.
+struct AftOutputs {
+  float* gates = nullptr;
+  float* largest = nullptr;
+  float* sum = nullptr;
+  float* acc = nullptr;
+};
+
+// Whether linear_aft() runs for this ISA and width: AVX-512, d a multiple of 32 (each 32-column
+// strip of the product is then all queries, or the keys and values of 16 channels).
+bool aft_fusable(Isa isa, int d);
+
+// The output order linear_aft() expects of query/key/value weights (3d outputs, packed in this
+// order): the d queries, then per group of 16 channels its 16 keys and its 16 values.
+// aft_output_order(d)[i] is the original output (query o, key d + o, value 2d + o) at place i.
+std::vector<int> aft_output_order(int d);
+
+// x * W^T + b (no activation) for the reordered query/key/value weights `w`, written as `out`
+// above. Throws featurebooster::Error when !aft_fusable(isa, d) or w is not 3d x d.
+void linear_aft(Isa isa, const PackedLinear& w, const float* x, int rows, int x_stride, int d,
+                const AftOutputs& out);
+
 }  // namespace featurebooster::fast

@@ -11,6 +11,7 @@
 #include <utility>
 #include <vector>
 
+#include "fast/exp_avx512.hpp"
 #include "fast/kernels_internal.hpp"
 
 namespace featurebooster::fast::detail {
@@ -70,6 +71,47 @@ const float* x_row(const Block& b, int r) {
   return b.a->x + static_cast<std::ptrdiff_t>(b.row + r) * b.a->x_stride;
 }
 
+// linear_aft()'s epilogue for one 32-column strip (NV == 2; aft_fusable() leaves no other):
+// queries become gates; keys (vector 0) and values (vector 1) of 16 channels fold into the
+// tile's running pool, rescaled when a row block raises the largest key.
+template <int M, int NV>
+[[gnu::always_inline]] inline void store_aft(const Block& b, int col, __m512 (&acc)[M][NV]) {
+  if constexpr (NV == 2) {
+    const AftOutputs& o = *b.a->aft;
+    const int d = b.a->aft_d;
+    const __m512 one = _mm512_set1_ps(1.0F);
+    if (col < d) {  // as sigmoid_avx512()
+#pragma GCC unroll 16
+      for (int i = 0; i < M; ++i) {
+        float* gates = o.gates + static_cast<std::ptrdiff_t>(b.row + i) * d + col;
+        for (int j = 0; j < NV; ++j) {
+          const __m512 e = exp16(_mm512_sub_ps(_mm512_setzero_ps(), acc[i][j]));
+          _mm512_storeu_ps(gates + std::ptrdiff_t{kLanes} * j,
+                           _mm512_div_ps(one, _mm512_add_ps(one, e)));
+        }
+      }
+      return;
+    }
+    const int c = (col - d) / 2;  // the strip's first channel
+    const __m512 before = _mm512_loadu_ps(o.largest + c);
+    __m512 top = before;
+#pragma GCC unroll 16
+    for (int i = 0; i < M; ++i) top = max_ps(top, acc[i][0]);
+    const __m512 rescale = exp16(_mm512_sub_ps(before, top));  // 0 for a tile's first block
+    __m512 sum = _mm512_mul_ps(_mm512_loadu_ps(o.sum + c), rescale);
+    __m512 pooled = _mm512_mul_ps(_mm512_loadu_ps(o.acc + c), rescale);
+#pragma GCC unroll 16
+    for (int i = 0; i < M; ++i) {
+      const __m512 e = exp16(_mm512_sub_ps(acc[i][0], top));
+      sum = _mm512_add_ps(sum, e);
+      pooled = _mm512_fmadd_ps(e, acc[i][1], pooled);
+    }
+    _mm512_storeu_ps(o.largest + c, top);
+    _mm512_storeu_ps(o.sum + c, sum);
+    _mm512_storeu_ps(o.acc + c, pooled);
+  }
+}
+
 // act(acc) (+ residual) into rows [row, row + M), columns [col, col + 16 * NV) cut at out. The
 // residual is read before y is written, so it may alias y. Whole vectors load and store
 // unmasked: a masked store to memory costs several times a plain one (perf put the masked
@@ -77,6 +119,10 @@ const float* x_row(const Block& b, int r) {
 template <int M, int NV>
 [[gnu::always_inline]] inline void store(const Block& b, int col, __m512 (&acc)[M][NV]) {
   const LinearArgs& a = *b.a;
+  if (a.aft != nullptr) {
+    store_aft<M, NV>(b, col, acc);
+    return;
+  }
   // Unrolled, so that acc is read from its registers, not stored and reloaded.
 #pragma GCC unroll 4
   for (int j = 0; j < NV; ++j) {

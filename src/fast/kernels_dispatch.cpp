@@ -115,4 +115,42 @@ void linear(Isa isa, const PackedLinear& w, const float* x, int rows, int x_stri
   }
 }
 
+bool aft_fusable(Isa isa, int d) { return isa == Isa::kAvx512 && d > 0 && d % 32 == 0; }
+
+std::vector<int> aft_output_order(int d) {
+  std::vector<int> order;
+  order.reserve(3 * static_cast<std::size_t>(d));
+  for (int o = 0; o < d; ++o) order.push_back(o);
+  for (int group = 0; group < d; group += 16) {
+    for (int o = group; o < group + 16; ++o) order.push_back(d + o);
+    for (int o = group; o < group + 16; ++o) order.push_back(2 * d + o);
+  }
+  return order;
+}
+
+void linear_aft(Isa isa, const PackedLinear& w, const float* x, int rows, int x_stride, int d,
+                const AftOutputs& out) {
+  if (!aft_fusable(isa, d)) {
+    throw Error("linear_aft: needs AVX-512 and a width that is a multiple of 32, not " +
+                isa_name(isa) + " and " + std::to_string(d));
+  }
+  if (w.in != d || w.out != 3 * d) throw Error("linear_aft: weights are not 3d x d");
+  if (!precision_supported(isa, w.precision)) {
+    throw Error("linear_aft: " + precision_name(w.precision) + " is not supported on this CPU");
+  }
+  if (rows < 0) throw Error("linear_aft: negative row count");
+  if (rows == 0) return;
+  if (x == nullptr || x_stride < d || out.gates == nullptr || out.largest == nullptr ||
+      out.sum == nullptr || out.acc == nullptr) {
+    throw Error("linear_aft: null pointer or row stride below the width");
+  }
+  detail::LinearArgs args;
+  args.x = x;
+  args.rows = rows;
+  args.x_stride = x_stride;
+  args.aft = &out;
+  args.aft_d = d;
+  detail::linear_avx512(w, args);
+}
+
 }  // namespace featurebooster::fast

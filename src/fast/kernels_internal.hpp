@@ -20,6 +20,8 @@ struct LinearArgs {
   bool relu = false;
   const float* residual = nullptr;  // may equal y
   int residual_stride = 0;
+  const AftOutputs* aft = nullptr;  // linear_aft(): y and residual unused
+  int aft_d = 0;
 };
 
 // Each expects rows > 0 and a precision that precision_supported() accepts for its ISA.
