@@ -1,7 +1,9 @@
 #include "fast/fast_network.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 
 #include "fast/elementwise.hpp"
@@ -72,6 +74,8 @@ int widest(const std::vector<PackedLinear>& layers) {
 // Per-thread buffers of one tile, grown on first use and reused by later calls.
 struct FastNetwork::Scratch {
   std::vector<float> a, b, qkv;
+  PackedLinear pooled_proj;          // proj diag(pooled) of one layer of one boost
+  std::uint64_t pooled_proj_of = 0;  // which: the count of layers run when it was made
   void reserve(std::size_t hidden, std::size_t dim) {
     if (a.size() < hidden) a.resize(hidden), b.resize(hidden);
     if (qkv.size() < 3 * dim) qkv.resize(3 * dim);
@@ -316,17 +320,22 @@ void FastNetwork::forward(const float* geometry, const float* descriptors, int n
     }
   });
   // proj(gates * pooled) = (proj diag(pooled))(gates): in float32 the pool goes into a copy of
-  // the weights (d x d multiplies per layer) instead of into every row of the gates. Kept per
-  // calling thread like x: ORB+Boost-B's copy is 256 KB.
-  thread_local PackedLinear caller_pooled_proj;
-  PackedLinear& pooled_proj = caller_pooled_proj;
+  // the weights (d x d multiplies per layer) instead of into every row of the gates. Each thread
+  // makes its own copy with its first tile of the layer (ORB+Boost-B's is 256 KB): one copy
+  // made before the phase took 19 us per layer while the other threads waited, most of it
+  // taking back the cache lines that they had read.
+  static std::atomic<std::uint64_t> layers_run{0};
   for (std::size_t l = 0; l < layers_.size(); ++l) {
     pools.combine(isa_, pooled.data());
     const PackedLinear& proj = layers_[l].proj;
     const bool folded = proj.precision == Precision::kFloat32;
-    if (folded) scale_inputs(proj, pooled.data(), pooled_proj);
+    const std::uint64_t this_layer = ++layers_run;
     run([&](int r0, int rows, Scratch& s) {
-      cross_boost(l, folded ? pooled_proj : proj, folded ? nullptr : pooled.data(),
+      if (folded && s.pooled_proj_of != this_layer) {
+        scale_inputs(proj, pooled.data(), s.pooled_proj);
+        s.pooled_proj_of = this_layer;
+      }
+      cross_boost(l, folded ? s.pooled_proj : proj, folded ? nullptr : pooled.data(),
                   rows_of(gates, r0), rows, rows_of(x, r0), s);
       if (l + 1 < layers_.size()) {
         keys_values_of(l + 1, r0, rows, s);
