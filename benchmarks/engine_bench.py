@@ -195,7 +195,9 @@ def main():
     p.add_argument("--repeats", type=int, default=10, help="timed runs per count (default: 10)")
     p.add_argument("--at", type=int, default=2000,
                    help="keypoint count of the libtorch and agreement columns (default: 2000)")
-    p.add_argument("--model_path_env", help="FEATUREBOOSTER_MODEL_PATH for the runs")
+    # This checkout's weights by default: an installed copy, searched first, may be older.
+    p.add_argument("--model_path_env", default=os.path.join(REPO, "models"),
+                   help="FEATUREBOOSTER_MODEL_PATH for the runs (default: %(default)s)")
     p.add_argument("--output_dir", default=os.path.join(REPO, "benchmarks", "results"),
                    help="where the JSON reports go (default: %(default)s)")
     p.add_argument("--readme", default=os.path.join(REPO, "benchmarks", "README.md"),
