@@ -286,6 +286,29 @@ TEST(WarmStart, BinaryStartIsASignProjectionOfAFloatModel) {
   EXPECT_GE(fbtest::sign_agreement(boosted, floats * r.transpose()), 0.999);
 }
 
+TEST(TorchModel, ProjectionOnlyTrainingLeavesTheTrunkAsItWas) {
+  const fb::ModelConfig c = fb::registry_model("SIFT+Boost-B");
+  fb::TorchBooster model(c);
+  const fb::TensorMap before = fb::random_weights(c, 2);
+  model->import_tensors(before);
+  const std::vector<torch::Tensor> trained = fb::trainable_parameters(model, true);
+  ASSERT_EQ(trained.size(), 2U);  // final_proj's weight and bias
+  torch::optim::AdamW optimiser(trained, torch::optim::AdamWOptions(1e-2));
+  const fb::RowMatrixXf g = fbtest::gaussian_matrix(40, 4, 1, 0.5F);
+  const fb::RowMatrixXf d = fbtest::gaussian_matrix(40, 128, 2, 0.2F);
+  for (int step = 0; step < 3; ++step) {
+    optimiser.zero_grad();
+    model->forward(to_torch(g), to_torch(d)).sum().backward();
+    optimiser.step();
+  }
+  for (const auto& [name, tensor] : model->export_tensors()) {
+    const bool projection = name.rfind("final_proj.", 0) == 0;
+    EXPECT_EQ(tensor.data == before.at(name).data, !projection) << name;
+  }
+  EXPECT_EQ(fb::trainable_parameters(model, false).size(), model->parameters().size());
+  EXPECT_TRUE(model->parameters().front().requires_grad());
+}
+
 TEST(WarmStart, BinaryStartRefusesAnotherTrunk) {
   const fb::ModelConfig orb = fb::registry_model("ORB+Boost-B");
   const fb::ModelConfig f = fb::registry_model("SIFT+Boost-F");

@@ -48,6 +48,7 @@ struct TrainOptions {
   double matching_weight = 0.0, matching_temperature = 0.02;  // see matching_nce()
   unsigned seed = 0;
   bool resume = false;
+  bool projection_only = false;  // only final_proj learns
   // raw: raw_descriptor_start(); random: random_weights(); a .safetensors path: fine-tune it, or
   // for a binary configuration a float model of the same trunk (binary_start_from_float())
   std::string init = "raw";
@@ -402,7 +403,8 @@ void train(const TrainOptions& o) {
     throw fb::Error("--init is raw, random or a .safetensors model to fine-tune, not '" + o.init +
                     "'");
   }
-  torch::optim::AdamW optimiser(model->parameters(), torch::optim::AdamWOptions(o.lr));
+  torch::optim::AdamW optimiser(fb::trainable_parameters(model, o.projection_only),
+                                torch::optim::AdamWOptions(o.lr));
   int start = 0;
   // The checkpoint with the best validation MMA@3 so far, kept as WORK/best.safetensors.
   struct Best {
@@ -582,6 +584,9 @@ int main(int argc, char** argv) {
                  "configuration a float model of the same trunk (its output's sign random "
                  "projections)")
       ->capture_default_str();
+  app.add_flag("--train_only_projection", o.projection_only,
+               "Freeze everything but the final projection (e.g. to learn a binary model's "
+               "hash of a trained float trunk)");
   app.add_option("--write_sequences", o.sequences_path,
                  "Write the held-out images as HPatches sequences here and exit");
   app.add_option("--validation_sequences", o.validation_sequences,

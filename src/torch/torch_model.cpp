@@ -145,4 +145,14 @@ void TorchBoosterImpl::import_tensors(const TensorMap& tensors) {
   }
 }
 
+std::vector<torch::Tensor> trainable_parameters(TorchBooster& model, bool projection_only) {
+  std::vector<torch::Tensor> trained;
+  for (auto& p : model->named_parameters()) {
+    const bool trains = !projection_only || p.key().rfind("final_proj.", 0) == 0;
+    p.value().set_requires_grad(trains);
+    if (trains) trained.push_back(p.value());
+  }
+  return trained;
+}
+
 }  // namespace featurebooster

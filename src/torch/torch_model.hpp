@@ -35,4 +35,8 @@ class TorchBoosterImpl : public torch::nn::Module {
 };
 TORCH_MODULE(TorchBooster);
 
+// The parameters to optimise: all of them, or (projection_only) final_proj's alone, the rest
+// frozen (no gradients), so that a binary model learns its hash of a fixed trunk's output.
+std::vector<torch::Tensor> trainable_parameters(TorchBooster& model, bool projection_only);
+
 }  // namespace featurebooster
