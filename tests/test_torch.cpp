@@ -6,6 +6,7 @@
 
 #include "fastap.hpp"
 #include "featurebooster/featurebooster.hpp"
+#include "teacher.hpp"
 #include "test_support.hpp"
 #include "torch_model.hpp"
 #include "training_data.hpp"
@@ -133,6 +134,44 @@ TEST(FastAp, MatchingNceIsTheSoftmaxMassOnTheCorrespondences) {
   EXPECT_GT(x.grad().abs().sum().item<double>(), 0.0);
 }
 
+TEST(FastAp, DistillationIsTheKlDivergenceFromTheTeachersSoftmax) {
+  const torch::Tensor teacher = torch::tensor({{0.0, 2.0}, {3.0, 1.0}}, torch::kFloat64);
+  EXPECT_NEAR(fb::distillation_kl(teacher, teacher, 4.0, 0.25).item<double>(), 0.0, 1e-12);
+  // Temperature 0.25 of 4: logits -d. Row 0 teacher (1, e^-2) / z, student uniform: KL =
+  // sum p log(2 p), and the same for every row and column of this symmetric teacher.
+  const torch::Tensor student = torch::tensor({{1.0, 1.0}, {1.0, 1.0}}, torch::kFloat64);
+  const double p = 1.0 / (1.0 + std::exp(-2.0));
+  const double kl = p * std::log(2.0 * p) + (1.0 - p) * std::log(2.0 * (1.0 - p));
+  const torch::Tensor square = torch::tensor({{0.0, 2.0}, {2.0, 0.0}}, torch::kFloat64);
+  EXPECT_NEAR(fb::distillation_kl(student, square, 4.0, 0.25).item<double>(), kl, 1e-12);
+  // The teacher is a constant: only the student's distances get a gradient.
+  const torch::Tensor x = student.clone().requires_grad_(true);
+  const torch::Tensor t = teacher.clone().requires_grad_(true);
+  fb::distillation_kl(x, t, 4.0, 0.25).backward();
+  EXPECT_GT(x.grad().abs().sum().item<double>(), 0.0);
+  EXPECT_FALSE(t.grad().defined());
+}
+
+TEST(FastAp, ExpectedHammingIsWhatSignRandomProjectionsGive) {
+  torch::manual_seed(6);
+  const auto unit = [](const torch::Tensor& m) {
+    return torch::nn::functional::normalize(m,
+                                            torch::nn::functional::NormalizeFuncOptions().dim(1));
+  };
+  const torch::Tensor a = unit(torch::randn({4, 16}, torch::kFloat64));
+  const torch::Tensor b = unit(a + 0.8 * torch::randn({4, 16}, torch::kFloat64));
+  const torch::Tensor expected = fb::expected_hamming(a, b, 256);
+  EXPECT_NEAR(fb::expected_hamming(a, a, 256).diagonal().abs().max().item<double>(), 0.0, 1e-4);
+  EXPECT_NEAR(fb::expected_hamming(a, -a, 256).diagonal().min().item<double>(), 256.0, 1e-4);
+  // 256 000 Gaussian hyperplanes, read as 1000 hashes of 256 bits.
+  const torch::Tensor r = torch::randn({16, 256000}, torch::kFloat64);
+  const torch::Tensor differ =
+      (torch::sign(torch::matmul(a, r)).unsqueeze(1) != torch::sign(torch::matmul(b, r)))
+          .to(torch::kFloat64);
+  const torch::Tensor measured = differ.sum(-1) / 1000.0;
+  EXPECT_LT((measured - expected).abs().max().item<double>(), 1.5);
+}
+
 TEST(FastAp, HistogramsAreTheTriangularKernels) {
   // The definition: every distance weighted by each bin's triangular kernel (the paper's 10
   // bins, and the 40 that the shipped SIFT models train with).
@@ -164,7 +203,7 @@ TEST(FastAp, GradientMatchesFiniteDifferences) {
   auto loss_of = [&](const torch::Tensor& d) {
     fb::FastApResult o{original, torch::ones({3}, torch::kBool)};
     return fb::booster_loss(fb::fastap(d, labels, 4.0), o, 10.0) +
-           fb::matching_nce(d, labels, 4.0, 0.1);
+           fb::matching_nce(d, labels, 4.0, 0.1) + fb::distillation_kl(d, d0.flip(1), 4.0, 0.1);
   };
   torch::Tensor d = d0.clone().requires_grad_(true);
   loss_of(d).backward();
@@ -307,6 +346,35 @@ TEST(TorchModel, ProjectionOnlyTrainingLeavesTheTrunkAsItWas) {
   }
   EXPECT_EQ(fb::trainable_parameters(model, false).size(), model->parameters().size());
   EXPECT_TRUE(model->parameters().front().requires_grad());
+}
+
+TEST(Distillation, FloatTeacherGivesDistancesOnTheStudentsScale) {
+  const fb::ModelConfig f = fb::registry_model("SIFT+Boost-F");
+  const fb::LoadedModel loaded{f, fb::random_weights(f, 4), ""};
+  fb::TorchBooster model(f);
+  model->import_tensors(loaded.tensors);
+  const torch::Tensor g1 = to_torch(fbtest::gaussian_matrix(30, 4, 1, 0.5F));
+  const torch::Tensor g2 = to_torch(fbtest::gaussian_matrix(20, 4, 2, 0.5F));
+  const torch::Tensor d1 = to_torch(fbtest::gaussian_matrix(30, 128, 3, 0.2F));
+  const torch::Tensor d2 = to_torch(fbtest::gaussian_matrix(20, 128, 4, 0.2F));
+  const torch::NoGradGuard no_grad;
+  const torch::Tensor a = model->forward(g1, d1), b = model->forward(g2, d2);
+  fb::DistillationTeacher for_binary(loaded, fb::registry_model("SIFT+Boost-B"));
+  EXPECT_TRUE(torch::allclose(for_binary.distances(g1, d1, g2, d2), fb::expected_hamming(a, b, 256),
+                              1e-5, 1e-4));
+  fb::DistillationTeacher for_float(loaded, f);
+  EXPECT_TRUE(
+      torch::allclose(for_float.distances(g1, d1, g2, d2), fb::float_distances(a, b), 1e-5, 1e-6));
+}
+
+TEST(Distillation, TeacherOfOtherFeaturesIsRefused) {
+  const fb::ModelConfig orb = fb::registry_model("ORB+Boost-B");
+  const fb::ModelConfig b = fb::registry_model("SIFT+Boost-B");
+  EXPECT_THROW(fb::DistillationTeacher(fb::LoadedModel{orb, fb::random_weights(orb, 1), ""}, b),
+               fb::Error);
+  EXPECT_THROW(fb::DistillationTeacher(fb::LoadedModel{b, fb::random_weights(b, 1), ""},
+                                       fb::registry_model("SIFT+Boost-F")),
+               fb::Error);
 }
 
 TEST(WarmStart, BinaryStartRefusesAnotherTrunk) {

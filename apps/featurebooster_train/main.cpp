@@ -13,12 +13,14 @@
 #include <limits>
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <optional>
 #include <random>
 
 #include "../colmap_boost/colmap_runner.hpp"
 #include "../colmap_boost/json_output.hpp"
 #include "fastap.hpp"
 #include "optimizer_state.hpp"
+#include "teacher.hpp"
 #include "torch_model.hpp"
 #include "training_data.hpp"
 #include "warm_start.hpp"
@@ -46,6 +48,8 @@ struct TrainOptions {
   double clip_grad_norm = 0.0;  // > 0: gradients rescaled to at most this norm per step
   double unmatched_weight = 0.0, unmatched_margin = 0.5;      // see unmatched_penalty()
   double matching_weight = 0.0, matching_temperature = 0.02;  // see matching_nce()
+  std::string teacher;                                        // see DistillationTeacher
+  double distill_weight = 0.0, distill_temperature = 0.02;    // see distillation_kl()
   unsigned seed = 0;
   bool resume = false;
   bool projection_only = false;  // only final_proj learns
@@ -422,6 +426,11 @@ void train(const TrainOptions& o) {
     best = {saved.value("best_validation_mma3", -1.0), saved.value("best_step", 0)};
     std::cerr << "train: resumed at step " << start << '\n';
   }
+  std::optional<fb::DistillationTeacher> teacher;
+  if (o.distill_weight > 0.0) {
+    if (o.teacher.empty()) throw fb::Error("--distill_weight needs a --teacher");
+    teacher.emplace(fb::load_model(o.teacher), c);
+  }
   const bool binary = c.binary;
   const bool input_binary = c.descriptor_input == fb::DescriptorInput::kBitsPlusMinusOne;
   std::cerr << "train: validation MMA@3 of the raw descriptors "
@@ -465,6 +474,12 @@ void train(const TrainOptions& o) {
       if (o.matching_weight > 0.0) {
         loss = loss + o.matching_weight *
                           fb::matching_nce(d, labels, output_range, o.matching_temperature);
+      }
+      if (teacher) {
+        const torch::Tensor t = teacher->distances(p.first.geometry, p.first.descriptors,
+                                                   p.second.geometry, p.second.descriptors);
+        loss = loss +
+               o.distill_weight * fb::distillation_kl(d, t, output_range, o.distill_temperature);
       }
       loss = loss / o.batch_size;
       loss.backward();
@@ -584,6 +599,18 @@ int main(int argc, char** argv) {
                  "configuration a float model of the same trunk (its output's sign random "
                  "projections)")
       ->capture_default_str();
+  app.add_option("--teacher", o.teacher,
+                 "A trained model of the same features (e.g. a float one for a binary "
+                 "configuration) whose distances --distill_weight asks this one to reproduce");
+  app.add_option("--distill_weight", o.distill_weight,
+                 "Weight of the term matching each keypoint's softmax over the other image's "
+                 "keypoints to the teacher's, both ways (0: off)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--distill_temperature", o.distill_temperature,
+                 "Its softmax temperature, as a fraction of the largest distance")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   app.add_flag("--train_only_projection", o.projection_only,
                "Freeze everything but the final projection (e.g. to learn a binary model's "
                "hash of a trained float trunk)");

@@ -74,6 +74,24 @@ torch::Tensor matching_nce(const torch::Tensor& distances, const torch::Tensor& 
   return 0.5 * (one_way(logits, labels) + one_way(logits.t(), labels.t()));
 }
 
+torch::Tensor distillation_kl(const torch::Tensor& distances, const torch::Tensor& teacher,
+                              double max_distance, double temperature) {
+  const double scale = -1.0 / (max_distance * temperature);
+  const torch::Tensor student_logits = distances * scale;
+  const torch::Tensor teacher_logits = teacher.detach() * scale;
+  const auto one_way = [](const torch::Tensor& s, const torch::Tensor& t) {
+    const torch::Tensor log_t = torch::log_softmax(t, 1);
+    return (log_t.exp() * (log_t - torch::log_softmax(s, 1))).sum(1).mean();
+  };
+  return 0.5 * (one_way(student_logits, teacher_logits) +
+                one_way(student_logits.t(), teacher_logits.t()));
+}
+
+torch::Tensor expected_hamming(const torch::Tensor& a, const torch::Tensor& b, int64_t bits) {
+  const double pi = 3.14159265358979323846;
+  return torch::acos(torch::matmul(a, b.t()).clamp(-1.0, 1.0)) * (static_cast<double>(bits) / pi);
+}
+
 torch::Tensor float_distances(const torch::Tensor& a, const torch::Tensor& b) {
   return (2.0 - 2.0 * torch::matmul(a, b.t())).clamp_min(0.0);
 }

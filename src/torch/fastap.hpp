@@ -35,6 +35,17 @@ torch::Tensor unmatched_penalty(const torch::Tensor& distances, const torch::Ten
 torch::Tensor matching_nce(const torch::Tensor& distances, const torch::Tensor& labels,
                            double max_distance, double temperature);
 
+// Distillation from a teacher's distances (constants): each row's softmax over the other image's
+// keypoints, logits -distance / (max_distance * temperature), should be the teacher's; the mean
+// over rows of KL(teacher || student), averaged with the same over the columns. Unlike the
+// labels, the teacher ranks every candidate, those without a correspondence included.
+torch::Tensor distillation_kl(const torch::Tensor& distances, const torch::Tensor& teacher,
+                              double max_distance, double temperature);
+
+// The Hamming distance that `bits` sign random projections of unit rows a and b have in
+// expectation: bits * angle(a, b) / pi. A float teacher's distances on a binary student's scale.
+torch::Tensor expected_hamming(const torch::Tensor& a, const torch::Tensor& b, int64_t bits);
+
 // Float descriptors (unit rows): 2 - 2 a.b, in [0, 4].
 torch::Tensor float_distances(const torch::Tensor& a, const torch::Tensor& b);
 // Binary descriptors from tanh outputs: signs in the forward pass, the tanh gradient in the
