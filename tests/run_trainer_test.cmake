@@ -32,6 +32,17 @@ file(SHA256 ${WORK_DIR}/d.safetensors got)
 if(NOT want STREQUAL got)
   message(FATAL_ERROR "--init a.safetensors with 0 steps changed the weights")
 endif()
+# Distillation runs with a teacher (here the model itself, binary of as many bits), and the
+# teacher and its weight come together or not at all.
+train(t 2 --init ${WORK_DIR}/a.safetensors --teacher ${WORK_DIR}/a.safetensors --distill_weight 1)
+foreach(half "--teacher;${WORK_DIR}/a.safetensors" "--distill_weight;1")
+  execute_process(COMMAND ${TRAIN} ${common} --work_path ${WORK_DIR}/t --steps 1
+                          --output_path ${WORK_DIR}/t.safetensors ${half}
+                  RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE out)
+  if(rc EQUAL 0 OR NOT out MATCHES "--teacher and --distill_weight go together")
+    message(FATAL_ERROR "${half} alone: expected a clear error, got (${rc}) ${out}")
+  endif()
+endforeach()
 execute_process(COMMAND ${TRAIN} ${common} --work_path ${WORK_DIR}/e --steps 1
                         --output_path ${WORK_DIR}/e.safetensors --init bogus
                 RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE out)

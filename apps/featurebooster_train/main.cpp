@@ -427,10 +427,7 @@ void train(const TrainOptions& o) {
     std::cerr << "train: resumed at step " << start << '\n';
   }
   std::optional<fb::DistillationTeacher> teacher;
-  if (o.distill_weight > 0.0) {
-    if (o.teacher.empty()) throw fb::Error("--distill_weight needs a --teacher");
-    teacher.emplace(fb::load_model(o.teacher), c);
-  }
+  if (!o.teacher.empty()) teacher.emplace(fb::load_model(o.teacher), c);
   const bool binary = c.binary;
   const bool input_binary = c.descriptor_input == fb::DescriptorInput::kBitsPlusMinusOne;
   std::cerr << "train: validation MMA@3 of the raw descriptors "
@@ -521,6 +518,19 @@ void train(const TrainOptions& o) {
   std::cout << "wrote " << o.output_path << '\n';
 }
 
+// --NAME_weight and --NAME_temperature of a loss term over softmaxes of the other image's
+// keypoints (see matching_nce() and distillation_kl()).
+void add_softmax_term(CLI::App& app, const std::string& name, double& weight, double& temperature,
+                      const std::string& what) {
+  app.add_option("--" + name + "_weight", weight, "Weight of " + what)
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--" + name + "_temperature", temperature,
+                 "Its softmax temperature, as a fraction of the largest distance")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -570,16 +580,10 @@ int main(int argc, char** argv) {
                  "Distance below which that term pushes (float: 2 - 2 d.d'; binary: bits)")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
-  app.add_option("--matching_weight", o.matching_weight,
-                 "Weight of the term asking each keypoint's correspondences to be nearer than "
-                 "every other keypoint of the other image, as mutual nearest-neighbour matching "
-                 "does (0: off, the paper's loss)")
-      ->capture_default_str()
-      ->check(CLI::NonNegativeNumber);
-  app.add_option("--matching_temperature", o.matching_temperature,
-                 "Its softmax temperature, as a fraction of the largest distance")
-      ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+  add_softmax_term(app, "matching", o.matching_weight, o.matching_temperature,
+                   "the term asking each keypoint's correspondences to be nearer than every "
+                   "other keypoint of the other image, as mutual nearest-neighbour matching does "
+                   "(0: off, the paper's loss)");
   app.add_option("--pairs_per_image", o.pairs_per_image, "Warped pairs made from each image")
       ->capture_default_str();
   app.add_option("--max_num_features", o.max_num_features, "Features per image")
@@ -602,15 +606,9 @@ int main(int argc, char** argv) {
   app.add_option("--teacher", o.teacher,
                  "A trained model of the same features (e.g. a float one for a binary "
                  "configuration) whose distances --distill_weight asks this one to reproduce");
-  app.add_option("--distill_weight", o.distill_weight,
-                 "Weight of the term matching each keypoint's softmax over the other image's "
-                 "keypoints to the teacher's, both ways (0: off)")
-      ->capture_default_str()
-      ->check(CLI::NonNegativeNumber);
-  app.add_option("--distill_temperature", o.distill_temperature,
-                 "Its softmax temperature, as a fraction of the largest distance")
-      ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+  add_softmax_term(app, "distill", o.distill_weight, o.distill_temperature,
+                   "the term matching each keypoint's softmax over the other image's keypoints "
+                   "to the teacher's, both ways (0: off)");
   app.add_flag("--train_only_projection", o.projection_only,
                "Freeze everything but the final projection (e.g. to learn a binary model's "
                "hash of a trained float trunk)");
@@ -626,6 +624,8 @@ int main(int argc, char** argv) {
     app.parse(argc, argv);
     if (o.negative_px < o.positive_px)
       throw fb::Error("--negative_px must be at least --positive_px");
+    if (o.teacher.empty() != (o.distill_weight == 0.0))
+      throw fb::Error("--teacher and --distill_weight go together");
     if (o.sequences_path.empty()) {
       train(o);
     } else {

@@ -57,11 +57,21 @@ torch::Tensor unmatched_penalty(const torch::Tensor& distances, const torch::Ten
   return sum / count.clamp_min(1.0);
 }
 
+namespace {
+
+// The logits of the matching and distillation terms' softmaxes.
+torch::Tensor softmax_logits(const torch::Tensor& distances, double max_distance,
+                             double temperature) {
+  return -distances / (max_distance * temperature);
+}
+
+}  // namespace
+
 torch::Tensor matching_nce(const torch::Tensor& distances, const torch::Tensor& labels,
                            double max_distance, double temperature) {
   const double inf = std::numeric_limits<double>::infinity();
   const torch::Tensor logits =
-      (-distances / (max_distance * temperature)).masked_fill(labels == -1, -inf);
+      softmax_logits(distances, max_distance, temperature).masked_fill(labels == -1, -inf);
   const auto one_way = [inf](const torch::Tensor& z, const torch::Tensor& l) {
     const torch::Tensor positive = l == 1;
     const torch::Tensor has = positive.any(1);
@@ -76,9 +86,8 @@ torch::Tensor matching_nce(const torch::Tensor& distances, const torch::Tensor& 
 
 torch::Tensor distillation_kl(const torch::Tensor& distances, const torch::Tensor& teacher,
                               double max_distance, double temperature) {
-  const double scale = -1.0 / (max_distance * temperature);
-  const torch::Tensor student_logits = distances * scale;
-  const torch::Tensor teacher_logits = teacher.detach() * scale;
+  const torch::Tensor student_logits = softmax_logits(distances, max_distance, temperature);
+  const torch::Tensor teacher_logits = softmax_logits(teacher.detach(), max_distance, temperature);
   const auto one_way = [](const torch::Tensor& s, const torch::Tensor& t) {
     const torch::Tensor log_t = torch::log_softmax(t, 1);
     return (log_t.exp() * (log_t - torch::log_softmax(s, 1))).sum(1).mean();
