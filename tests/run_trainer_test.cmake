@@ -32,9 +32,10 @@ file(SHA256 ${WORK_DIR}/d.safetensors got)
 if(NOT want STREQUAL got)
   message(FATAL_ERROR "--init a.safetensors with 0 steps changed the weights")
 endif()
-# Distillation runs with a teacher (here the model itself, binary of as many bits), and the
-# teacher and its weight come together or not at all.
-train(t 2 --init ${WORK_DIR}/a.safetensors --teacher ${WORK_DIR}/a.safetensors --distill_weight 1)
+# Distillation runs with a teacher (here the model itself, binary of as many bits), alongside the
+# precision term, and the teacher and its weight come together or not at all.
+train(t 2 --init ${WORK_DIR}/a.safetensors --teacher ${WORK_DIR}/a.safetensors --distill_weight 1
+      --precision_weight 1)
 foreach(half "--teacher;${WORK_DIR}/a.safetensors" "--distill_weight;1")
   execute_process(COMMAND ${TRAIN} ${common} --work_path ${WORK_DIR}/t --steps 1
                           --output_path ${WORK_DIR}/t.safetensors ${half}
@@ -43,12 +44,17 @@ foreach(half "--teacher;${WORK_DIR}/a.safetensors" "--distill_weight;1")
     message(FATAL_ERROR "${half} alone: expected a clear error, got (${rc}) ${out}")
   endif()
 endforeach()
-execute_process(COMMAND ${TRAIN} ${common} --work_path ${WORK_DIR}/e --steps 1
-                        --output_path ${WORK_DIR}/e.safetensors --init bogus
-                RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE out)
-if(rc EQUAL 0 OR NOT out MATCHES "--init is raw, random or a .safetensors model")
-  message(FATAL_ERROR "--init bogus: expected a clear error, got (${rc}) ${out}")
-endif()
+foreach(bad "bogus;--init is raw, sqrt, random or a .safetensors model"
+            "sqrt;a square-root start needs non-negative")
+  list(GET bad 0 init)
+  list(GET bad 1 expected)
+  execute_process(COMMAND ${TRAIN} ${common} --work_path ${WORK_DIR}/e --steps 1
+                          --output_path ${WORK_DIR}/e.safetensors --init ${init}
+                  RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE out)
+  if(rc EQUAL 0 OR NOT out MATCHES "${expected}")
+    message(FATAL_ERROR "--init ${init} (ORB): expected a clear error, got (${rc}) ${out}")
+  endif()
+endforeach()
 
 # A work folder's cached warps belong to their seed: another seed must not reuse them.
 list(FIND common --seed at)

@@ -134,6 +134,27 @@ TEST(FastAp, MatchingNceIsTheSoftmaxMassOnTheCorrespondences) {
   EXPECT_GT(x.grad().abs().sum().item<double>(), 0.0);
 }
 
+TEST(FastAp, MutualPrecisionIsTheDualSoftmaxShareOnTheCorrespondences) {
+  const torch::Tensor d = torch::tensor({{0.0, 2.0}, {2.0, 0.0}}, torch::kFloat64);
+  // Temperature 0.25 of 4: logits -d. Every row's and column's softmax is (q, 1 - q), so P has q^2
+  // on the diagonal and (1 - q)^2 off it; only entry (0, 0) is a correspondence.
+  const double q = 1.0 / (1.0 + std::exp(-2.0));
+  const double share = q * q / (2.0 * q * q + 2.0 * (1.0 - q) * (1.0 - q));
+  const torch::Tensor labels = torch::tensor({{1, 0}, {0, 0}});
+  EXPECT_NEAR(fb::mutual_precision_loss(d, labels, 4.0, 0.25).item<double>(), 1.0 - share, 1e-12);
+  // Ignoring entry (1, 1) leaves a single candidate in row and column 1: P(1, 1) drops out and
+  // P(0, 1) = P(1, 0) = 1 - q.
+  const torch::Tensor ignored = torch::tensor({{1, 0}, {0, -1}});
+  const double kept = q * q / (q * q + 2.0 * (1.0 - q));
+  EXPECT_NEAR(fb::mutual_precision_loss(d, ignored, 4.0, 0.25).item<double>(), 1.0 - kept, 1e-12);
+  // A wrong mutual match pushed apart raises the share; an all-ignored row gives no NaN.
+  const torch::Tensor wrong = torch::tensor({{0.0, 2.0}, {2.0, 1.0}}, torch::kFloat64);
+  EXPECT_LT(fb::mutual_precision_loss(wrong, labels, 4.0, 0.25).item<double>(), 1.0 - share);
+  const torch::Tensor x = d.clone().requires_grad_(true);
+  fb::mutual_precision_loss(x, torch::tensor({{1, 0}, {-1, -1}}), 4.0, 0.25).backward();
+  EXPECT_TRUE(torch::isfinite(x.grad()).all().item<bool>());
+}
+
 TEST(FastAp, DistillationIsTheKlDivergenceFromTheTeachersSoftmax) {
   const torch::Tensor teacher = torch::tensor({{0.0, 2.0}, {3.0, 1.0}}, torch::kFloat64);
   EXPECT_NEAR(fb::distillation_kl(teacher, teacher, 4.0, 0.25).item<double>(), 0.0, 1e-12);
@@ -203,7 +224,8 @@ TEST(FastAp, GradientMatchesFiniteDifferences) {
   auto loss_of = [&](const torch::Tensor& d) {
     fb::FastApResult o{original, torch::ones({3}, torch::kBool)};
     return fb::booster_loss(fb::fastap(d, labels, 4.0), o, 10.0) +
-           fb::matching_nce(d, labels, 4.0, 0.1) + fb::distillation_kl(d, d0.flip(1), 4.0, 0.1);
+           fb::matching_nce(d, labels, 4.0, 0.1) + fb::distillation_kl(d, d0.flip(1), 4.0, 0.1) +
+           fb::mutual_precision_loss(d, labels, 4.0, 0.1);
   };
   torch::Tensor d = d0.clone().requires_grad_(true);
   loss_of(d).backward();
@@ -277,6 +299,39 @@ TEST(WarmStart, FloatSiftStartsAsTheRawDescriptorUpToTheCarrier) {
   // Without the carrier the start would be the centred descriptor, much further from d.
   EXPECT_LE((out - d).cwiseAbs().maxCoeff(),
             0.5F * (centred.rowwise().normalized() - d).cwiseAbs().maxCoeff());
+}
+
+// Two ReLU units per channel approximate sqrt: the start is (nearly) RootSIFT, not the raw SIFT.
+TEST(WarmStart, SquareRootStartIsCloseToTheRootDescriptor) {
+  const fb::ModelConfig c = fb::registry_model("SIFT+Boost-F");
+  const fb::RowMatrixXf g = fbtest::gaussian_matrix(50, 4, 1, 0.5F);
+  fb::RowMatrixXf d = fbtest::gaussian_matrix(50, 128, 2, 0.2F).cwiseAbs();
+  d.rowwise().normalize();
+  fb::RowMatrixXf sample = fbtest::gaussian_matrix(500, 128, 4, 0.2F).cwiseAbs();
+  sample.rowwise().normalize();
+  const fb::RowMatrixXf out =
+      fb::Booster::from_tensors(c,
+                                fb::raw_descriptor_start(c, 3, sample, fb::RawMapping::kSquareRoot))
+          .boost(g, d);
+  const fb::RowMatrixXf root = d.cwiseSqrt().rowwise().normalized();
+  const Eigen::VectorXf to_root = out.cwiseProduct(root).rowwise().sum();
+  const Eigen::VectorXf raw_to_root = d.cwiseProduct(root).rowwise().sum();
+  // Each output's cosine gap to its RootSIFT, against the raw descriptor's.
+  const Eigen::ArrayXf gap_ratio = (1.0F - to_root.array()) / (1.0F - raw_to_root.array());
+  std::cout << "[ sqrt ] cosine to RootSIFT at least " << to_root.minCoeff()
+            << ", raw SIFT's at least " << raw_to_root.minCoeff() << ", gap ratio at most "
+            << gap_ratio.maxCoeff() << '\n';
+  EXPECT_LT(gap_ratio.maxCoeff(), 0.5F);
+}
+
+TEST(WarmStart, SquareRootStartRefusesWhatItCannotExpress) {
+  const fb::RowMatrixXf sample = fbtest::gaussian_matrix(100, 256, 4, 1.0F).array().sign().matrix();
+  EXPECT_THROW(fb::raw_descriptor_start(fb::registry_model("ORB+Boost-B"), 0, sample,
+                                        fb::RawMapping::kSquareRoot),
+               fb::Error);
+  EXPECT_THROW(fb::raw_descriptor_start(fb::registry_model("SIFT+Boost-F"), 0, fb::RowMatrixXf(),
+                                        fb::RawMapping::kSquareRoot),
+               fb::Error);
 }
 
 TEST(WarmStart, LeastVaryingDirectionFindsTheQuietAxis) {

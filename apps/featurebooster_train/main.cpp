@@ -46,14 +46,16 @@ struct TrainOptions {
   double negative_px = 15.0;    // the paper's: errors between the two are ignored
   bool symmetric = false;       // queries from both images of a pair, not only the first
   double clip_grad_norm = 0.0;  // > 0: gradients rescaled to at most this norm per step
-  double unmatched_weight = 0.0, unmatched_margin = 0.5;      // see unmatched_penalty()
-  double matching_weight = 0.0, matching_temperature = 0.02;  // see matching_nce()
-  std::string teacher;                                        // see DistillationTeacher
-  double distill_weight = 0.0, distill_temperature = 0.02;    // see distillation_kl()
+  double unmatched_weight = 0.0, unmatched_margin = 0.5;        // see unmatched_penalty()
+  double matching_weight = 0.0, matching_temperature = 0.02;    // see matching_nce()
+  std::string teacher;                                          // see DistillationTeacher
+  double distill_weight = 0.0, distill_temperature = 0.02;      // see distillation_kl()
+  double precision_weight = 0.0, precision_temperature = 0.02;  // see mutual_precision_loss()
   unsigned seed = 0;
   bool resume = false;
   bool projection_only = false;  // only final_proj learns
-  // raw: raw_descriptor_start(); random: random_weights(); a .safetensors path: fine-tune it, or
+  // raw / sqrt: raw_descriptor_start() of the descriptor / its square root; random:
+  // random_weights(); a .safetensors path: fine-tune it, or
   // for a binary configuration a float model of the same trunk (binary_start_from_float())
   std::string init = "raw";
   std::string sequences_path;        // set: write the held-out images as HPatches sequences, exit
@@ -392,8 +394,10 @@ void train(const TrainOptions& o) {
             << "\n";
 
   fb::TorchBooster model(c);
-  if (o.init == "raw") {
-    model->import_tensors(fb::raw_descriptor_start(c, o.seed, descriptor_sample(train_pairs)));
+  if (o.init == "raw" || o.init == "sqrt") {
+    model->import_tensors(fb::raw_descriptor_start(
+        c, o.seed, descriptor_sample(train_pairs),
+        o.init == "raw" ? fb::RawMapping::kIdentity : fb::RawMapping::kSquareRoot));
   } else if (o.init == "random") {
     model->import_tensors(fb::random_weights(c, o.seed));
   } else if (fs::path(o.init).extension() == ".safetensors") {
@@ -404,8 +408,8 @@ void train(const TrainOptions& o) {
       model->import_tensors(start.tensors);  // shapes checked there
     }
   } else {
-    throw fb::Error("--init is raw, random or a .safetensors model to fine-tune, not '" + o.init +
-                    "'");
+    throw fb::Error("--init is raw, sqrt, random or a .safetensors model to fine-tune, not '" +
+                    o.init + "'");
   }
   torch::optim::AdamW optimiser(fb::trainable_parameters(model, o.projection_only),
                                 torch::optim::AdamWOptions(o.lr));
@@ -472,6 +476,10 @@ void train(const TrainOptions& o) {
         loss = loss + o.matching_weight *
                           fb::matching_nce(d, labels, output_range, o.matching_temperature);
       }
+      if (o.precision_weight > 0.0) {
+        loss = loss + o.precision_weight * fb::mutual_precision_loss(d, labels, output_range,
+                                                                     o.precision_temperature);
+      }
       if (teacher) {
         const torch::Tensor t = teacher->distances(p.first.geometry, p.first.descriptors,
                                                    p.second.geometry, p.second.descriptors);
@@ -519,7 +527,7 @@ void train(const TrainOptions& o) {
 }
 
 // --NAME_weight and --NAME_temperature of a loss term over softmaxes of the other image's
-// keypoints (see matching_nce() and distillation_kl()).
+// keypoints (see matching_nce(), mutual_precision_loss() and distillation_kl()).
 void add_softmax_term(CLI::App& app, const std::string& name, double& weight, double& temperature,
                       const std::string& what) {
   app.add_option("--" + name + "_weight", weight, "Weight of " + what)
@@ -584,6 +592,9 @@ int main(int argc, char** argv) {
                    "the term asking each keypoint's correspondences to be nearer than every "
                    "other keypoint of the other image, as mutual nearest-neighbour matching does "
                    "(0: off, the paper's loss)");
+  add_softmax_term(app, "precision", o.precision_weight, o.precision_temperature,
+                   "the term asking for correct mutual nearest-neighbour matches rather than more "
+                   "of them: 1 - the dual softmax's share on the correspondences (0: off)");
   app.add_option("--pairs_per_image", o.pairs_per_image, "Warped pairs made from each image")
       ->capture_default_str();
   app.add_option("--max_num_features", o.max_num_features, "Features per image")
@@ -598,7 +609,8 @@ int main(int argc, char** argv) {
   app.add_option("--stop_at_step", o.stop_at_step,
                  "Stop (with a checkpoint) at this step; --resume continues the same schedule");
   app.add_option("--init", o.init,
-                 "Start: raw (the raw descriptor, see warm_start.hpp), random weights, a "
+                 "Start: raw (the raw descriptor, see warm_start.hpp), sqrt (its square root: "
+                 "RootSIFT for SIFT), random weights, a "
                  ".safetensors model of the same configuration to fine-tune, or for a binary "
                  "configuration a float model of the same trunk (its output's sign random "
                  "projections)")

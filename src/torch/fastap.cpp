@@ -84,6 +84,17 @@ torch::Tensor matching_nce(const torch::Tensor& distances, const torch::Tensor& 
   return 0.5 * (one_way(logits, labels) + one_way(logits.t(), labels.t()));
 }
 
+torch::Tensor mutual_precision_loss(const torch::Tensor& distances, const torch::Tensor& labels,
+                                    double max_distance, double temperature) {
+  const torch::Tensor kept = labels != -1;
+  // A large finite logit, not -inf: a row or column that is all ignored must not give NaN.
+  const torch::Tensor logits =
+      softmax_logits(distances, max_distance, temperature).masked_fill(~kept, -1e9);
+  const torch::Tensor p = torch::softmax(logits, 1) * torch::softmax(logits, 0);
+  const torch::Tensor matched = (p * kept.to(p.dtype())).sum();
+  return 1.0 - (p * (labels == 1).to(p.dtype())).sum() / matched.clamp_min(1e-12);
+}
+
 torch::Tensor distillation_kl(const torch::Tensor& distances, const torch::Tensor& teacher,
                               double max_distance, double temperature) {
   const torch::Tensor student_logits = softmax_logits(distances, max_distance, temperature);

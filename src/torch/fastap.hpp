@@ -35,6 +35,13 @@ torch::Tensor unmatched_penalty(const torch::Tensor& distances, const torch::Ten
 torch::Tensor matching_nce(const torch::Tensor& distances, const torch::Tensor& labels,
                            double max_distance, double temperature);
 
+// What MMA measures: the share of mutual nearest-neighbour matches that are correct, which the
+// recall-minded terms above trade away for more matches. Softened by the dual softmax
+// P = softmax over each row * softmax over each column of the matching term's logits (ignored
+// entries left out), it is sum(P on positives) / sum(P); this is 1 minus that share.
+torch::Tensor mutual_precision_loss(const torch::Tensor& distances, const torch::Tensor& labels,
+                                    double max_distance, double temperature);
+
 // Distillation from a teacher's distances (constants): each row's softmax over the other image's
 // keypoints, logits -distance / (max_distance * temperature), should be the teacher's; the mean
 // over rows of KL(teacher || student), averaged with the same over the columns. Unlike the

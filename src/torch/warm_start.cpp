@@ -1,9 +1,12 @@
 #include "warm_start.hpp"
 
 #include <Eigen/Eigenvalues>
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <random>
 #include <string>
+#include <vector>
 
 #include "featurebooster/error.hpp"
 
@@ -61,6 +64,117 @@ RowMatrixXf random_unit_rows(Eigen::Index rows, Eigen::Index cols, unsigned seed
   return random;
 }
 
+constexpr float kSquareRootGain = 20.0F;
+
+struct SquareRootFit {
+  float a, b, knot;
+  float scale = 1.0F;  // h is scale * (a d + b relu(d - knot))
+};
+
+// The least-squares fit of sqrt(v) by a * v + b * relu(v - knot) over the sample's entries, the
+// knot tried at the deciles of its positive entries: what two ReLU units per channel can express.
+SquareRootFit fit_square_root(const RowMatrixXf& sample) {
+  std::vector<float> values(sample.data(), sample.data() + sample.size());
+  std::vector<float> positive;
+  for (float v : values)
+    if (v > 0.0F) positive.push_back(v);
+  SquareRootFit best{1.0F, 0.0F, 0.0F};
+  if (positive.empty()) return best;
+  std::sort(positive.begin(), positive.end());
+  double best_error = std::numeric_limits<double>::infinity();
+  for (int decile = 1; decile <= 9; ++decile) {
+    const double knot = positive[positive.size() * static_cast<std::size_t>(decile) / 10];
+    Eigen::Matrix2d normal = Eigen::Matrix2d::Zero();
+    Eigen::Vector2d rhs = Eigen::Vector2d::Zero();
+    for (float v : values) {
+      const Eigen::Vector2d f(v, std::max(0.0, v - knot));
+      normal += f * f.transpose();
+      rhs += f * std::sqrt(static_cast<double>(std::max(v, 0.0F)));
+    }
+    const Eigen::Vector2d ab = normal.ldlt().solve(rhs);
+    double error = 0.0;
+    for (float v : values) {
+      const double r = ab[0] * v + ab[1] * std::max(0.0, v - knot) - std::sqrt(std::max(v, 0.0F));
+      error += r * r;
+    }
+    if (error < best_error) {
+      best_error = error;
+      best = {static_cast<float>(ab[0]), static_cast<float>(ab[1]), static_cast<float>(knot)};
+    }
+  }
+  return best;
+}
+
+// The descriptor encoder computes A h(d) with h(d) = a d + b relu(d - knot) per channel (scaled)
+// and A = I - 1 1'/D + w 1'/sqrt(D): h centred, its sum on the carrier w. The first hidden layer
+// holds relu(d) and relu(d - knot), the second h (non-negative), later ones pass it on.
+void encode_square_root(TensorMap& t, const std::vector<int>& hidden, const SquareRootFit& fit,
+                        const Eigen::VectorXf& w) {
+  const std::string mlp = "denc.encoder";
+  const std::size_t layers = hidden.size();
+  for (std::size_t l = 0; l <= layers; ++l) zero_linear(t, linear_name(mlp, l));
+  RowMap first = weight_of(t, linear_name(mlp, 0));
+  const Eigen::Index dim = first.cols();
+  first.topRows(dim).setIdentity();
+  first.middleRows(dim, dim).setIdentity();
+  Eigen::Map<Eigen::VectorXf>(t.at(linear_name(mlp, 0) + ".bias").data.data(), hidden[0])
+      .segment(dim, dim)
+      .setConstant(-fit.knot);
+  // h as a linear map of the first hidden layer's 2 D units.
+  RowMatrixXf to_h(dim, 2 * dim);
+  to_h << fit.scale * fit.a * RowMatrixXf::Identity(dim, dim),
+      fit.scale * fit.b * RowMatrixXf::Identity(dim, dim);
+  const auto d = static_cast<float>(dim);
+  const RowMatrixXf centre_and_carry = RowMatrixXf::Identity(dim, dim) -
+                                       RowMatrixXf::Constant(dim, dim, 1.0F / d) +
+                                       w * Eigen::RowVectorXf::Constant(dim, 1.0F / std::sqrt(d));
+  RowMap last = weight_of(t, linear_name(mlp, layers));
+  if (layers == 1) {
+    last.leftCols(2 * dim) = centre_and_carry * to_h;
+    return;
+  }
+  weight_of(t, linear_name(mlp, 1)).topLeftCorner(dim, 2 * dim) = to_h;
+  for (std::size_t l = 2; l < layers; ++l)
+    weight_of(t, linear_name(mlp, l)).topLeftCorner(dim, dim).setIdentity();
+  last.leftCols(dim) = centre_and_carry;
+}
+
+// Maps the standardised x back to the start's descriptor (up to scale): the carrier w's
+// component returns to the all-ones direction.
+Eigen::MatrixXf carrier_restore(const Eigen::VectorXf& w) {
+  const auto dim = w.size();
+  return Eigen::MatrixXf::Identity(dim, dim) +
+         (Eigen::VectorXf::Constant(dim, 1.0F / std::sqrt(static_cast<float>(dim))) - w) *
+             w.transpose();
+}
+
+// Sets the descriptor encoder to a square-root start (see raw_descriptor_start); returns its
+// carrier direction.
+Eigen::VectorXf square_root_descriptor_encoder(TensorMap& t, const ModelConfig& config,
+                                               const RowMatrixXf& sample) {
+  const int dim = config.descriptor_dim;
+  const std::vector<int>& hidden = config.descriptor_encoder;
+  const bool fits =
+      config.descriptor_input == DescriptorInput::kL2Normalized && config.attentional_layers > 0 &&
+      !hidden.empty() && hidden.front() >= 2 * dim &&
+      std::all_of(hidden.begin() + 1, hidden.end(), [dim](int h) { return h >= dim; });
+  if (!fits) {
+    throw Error(
+        "a square-root start needs non-negative (l2_normalized) descriptors, attention "
+        "layers, and a descriptor encoder whose first hidden layer has 2 x " +
+        std::to_string(dim) + " units and the others " + std::to_string(dim));
+  }
+  if (sample.rows() < 2) throw Error("a square-root start needs a sample of descriptors");
+  SquareRootFit fit = fit_square_root(sample);
+  // h dwarfs the residual d it is added to, so the layer norm sees (almost) h alone.
+  const RowMatrixXf h =
+      (fit.a * sample.array() + fit.b * (sample.array() - fit.knot).cwiseMax(0.0F)).matrix();
+  fit.scale = kSquareRootGain * sample.sum() / std::max(h.sum(), 1e-12F);
+  Eigen::VectorXf w = least_varying_direction(h, dim);
+  encode_square_root(t, hidden, fit, w);
+  return w;
+}
+
 }  // namespace
 
 Eigen::VectorXf least_varying_direction(const RowMatrixXf& sample, int dim) {
@@ -82,8 +196,8 @@ Eigen::VectorXf least_varying_direction(const RowMatrixXf& sample, int dim) {
   return w.normalized();
 }
 
-TensorMap raw_descriptor_start(const ModelConfig& config, unsigned seed,
-                               const RowMatrixXf& sample) {
+TensorMap raw_descriptor_start(const ModelConfig& config, unsigned seed, const RowMatrixXf& sample,
+                               RawMapping mapping) {
   TensorMap t = random_weights(config, seed);
   const int dim = config.descriptor_dim;
   zero_linear(t, linear_name("kenc.encoder", config.keypoint_encoder.size()));
@@ -91,15 +205,16 @@ TensorMap raw_descriptor_start(const ModelConfig& config, unsigned seed,
                        !config.descriptor_encoder.empty() &&
                        config.descriptor_encoder.front() >= 2 &&
                        config.descriptor_encoder.back() >= 2 && config.attentional_layers > 0;
-  // Maps the standardised x back to d (up to scale): the carrier's component returns to ones.
   Eigen::MatrixXf restore = Eigen::MatrixXf::Identity(dim, dim);
-  if (carrier) {
+  if (mapping == RawMapping::kSquareRoot) {
+    restore = carrier_restore(square_root_descriptor_encoder(t, config, sample));
+  } else if (carrier) {
     const Eigen::VectorXf w = least_varying_direction(sample, dim);
     const float root = std::sqrt(static_cast<float>(dim));
     const Eigen::VectorXf sum_to_carrier =
         w / root - Eigen::VectorXf::Constant(dim, 1.0F / static_cast<float>(dim));
     encode_sum_along(t, config.descriptor_encoder.size(), sum_to_carrier);
-    restore += (Eigen::VectorXf::Constant(dim, 1.0F / root) - w) * w.transpose();
+    restore = carrier_restore(w);
   } else if (!config.descriptor_encoder.empty()) {
     zero_linear(t, linear_name("denc.encoder", config.descriptor_encoder.size()));
   }

@@ -24,8 +24,15 @@ namespace featurebooster {
 // SIFT: the raw SIFT; ORB: its own bits after tanh), otherwise random unit-length rows applied
 // after it (SIFT to 256 bits: sign random projections, an LSH of the cosine). Earlier layers
 // keep random_weights(seed).
+//
+// RawMapping::kSquareRoot starts instead from the descriptor's elementwise square root (for SIFT,
+// RootSIFT up to scale: the Hellinger kernel, which matches better than the raw cosine). Two ReLU
+// units per channel give a + b relu(d - knot) fitted to sqrt on the sample's entries, scaled to
+// dwarf the residual d; needs non-negative inputs and a descriptor encoder of 2 D, D, ... units.
+enum class RawMapping { kIdentity, kSquareRoot };
 TensorMap raw_descriptor_start(const ModelConfig& config, unsigned seed,
-                               const RowMatrixXf& sample = RowMatrixXf());
+                               const RowMatrixXf& sample = RowMatrixXf(),
+                               RawMapping mapping = RawMapping::kIdentity);
 
 // A binary configuration's start from a trained float model of the same trunk (the same
 // encoders and layers; float output, no last activation): every tensor is kept and the final
