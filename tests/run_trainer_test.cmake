@@ -35,7 +35,7 @@ endif()
 # Distillation runs with a teacher (here the model itself, binary of as many bits), alongside the
 # precision term, and the teacher and its weight come together or not at all.
 train(t 2 --init ${WORK_DIR}/a.safetensors --teacher ${WORK_DIR}/a.safetensors --distill_weight 1
-      --precision_weight 1)
+      --precision_weight 1 --false_match_weight 1)
 foreach(half "--teacher;${WORK_DIR}/a.safetensors" "--distill_weight;1")
   execute_process(COMMAND ${TRAIN} ${common} --work_path ${WORK_DIR}/t --steps 1
                           --output_path ${WORK_DIR}/t.safetensors ${half}

@@ -147,6 +147,9 @@ TEST(FastAp, MutualPrecisionIsTheDualSoftmaxShareOnTheCorrespondences) {
   const torch::Tensor ignored = torch::tensor({{1, 0}, {0, -1}});
   const double kept = q * q / (q * q + 2.0 * (1.0 - q));
   EXPECT_NEAR(fb::mutual_precision_loss(d, ignored, 4.0, 0.25).item<double>(), 1.0 - kept, 1e-12);
+  // The false matches alone: entries (0, 1), (1, 0) and (1, 1), over 2 keypoints per image.
+  EXPECT_NEAR(fb::mutual_false_matches(d, labels, 4.0, 0.25).item<double>(),
+              (2.0 * (1.0 - q) * (1.0 - q) + q * q) / 2.0, 1e-12);
   // A wrong mutual match pushed apart raises the share; an all-ignored row gives no NaN.
   const torch::Tensor wrong = torch::tensor({{0.0, 2.0}, {2.0, 1.0}}, torch::kFloat64);
   EXPECT_LT(fb::mutual_precision_loss(wrong, labels, 4.0, 0.25).item<double>(), 1.0 - share);
@@ -225,7 +228,8 @@ TEST(FastAp, GradientMatchesFiniteDifferences) {
     fb::FastApResult o{original, torch::ones({3}, torch::kBool)};
     return fb::booster_loss(fb::fastap(d, labels, 4.0), o, 10.0) +
            fb::matching_nce(d, labels, 4.0, 0.1) + fb::distillation_kl(d, d0.flip(1), 4.0, 0.1) +
-           fb::mutual_precision_loss(d, labels, 4.0, 0.1);
+           fb::mutual_precision_loss(d, labels, 4.0, 0.1) +
+           fb::mutual_false_matches(d, labels, 4.0, 0.1);
   };
   torch::Tensor d = d0.clone().requires_grad_(true);
   loss_of(d).backward();

@@ -46,11 +46,12 @@ struct TrainOptions {
   double negative_px = 15.0;    // the paper's: errors between the two are ignored
   bool symmetric = false;       // queries from both images of a pair, not only the first
   double clip_grad_norm = 0.0;  // > 0: gradients rescaled to at most this norm per step
-  double unmatched_weight = 0.0, unmatched_margin = 0.5;        // see unmatched_penalty()
-  double matching_weight = 0.0, matching_temperature = 0.02;    // see matching_nce()
-  std::string teacher;                                          // see DistillationTeacher
-  double distill_weight = 0.0, distill_temperature = 0.02;      // see distillation_kl()
-  double precision_weight = 0.0, precision_temperature = 0.02;  // see mutual_precision_loss()
+  double unmatched_weight = 0.0, unmatched_margin = 0.5;            // see unmatched_penalty()
+  double matching_weight = 0.0, matching_temperature = 0.02;        // see matching_nce()
+  std::string teacher;                                              // see DistillationTeacher
+  double distill_weight = 0.0, distill_temperature = 0.02;          // see distillation_kl()
+  double precision_weight = 0.0, precision_temperature = 0.02;      // see mutual_precision_loss()
+  double false_match_weight = 0.0, false_match_temperature = 0.02;  // mutual_false_matches()
   unsigned seed = 0;
   bool resume = false;
   bool projection_only = false;  // only final_proj learns
@@ -480,6 +481,10 @@ void train(const TrainOptions& o) {
         loss = loss + o.precision_weight * fb::mutual_precision_loss(d, labels, output_range,
                                                                      o.precision_temperature);
       }
+      if (o.false_match_weight > 0.0) {
+        loss = loss + o.false_match_weight * fb::mutual_false_matches(d, labels, output_range,
+                                                                      o.false_match_temperature);
+      }
       if (teacher) {
         const torch::Tensor t = teacher->distances(p.first.geometry, p.first.descriptors,
                                                    p.second.geometry, p.second.descriptors);
@@ -527,7 +532,8 @@ void train(const TrainOptions& o) {
 }
 
 // --NAME_weight and --NAME_temperature of a loss term over softmaxes of the other image's
-// keypoints (see matching_nce(), mutual_precision_loss() and distillation_kl()).
+// keypoints (see matching_nce(), mutual_precision_loss(), mutual_false_matches() and
+// distillation_kl()).
 void add_softmax_term(CLI::App& app, const std::string& name, double& weight, double& temperature,
                       const std::string& what) {
   app.add_option("--" + name + "_weight", weight, "Weight of " + what)
@@ -595,6 +601,9 @@ int main(int argc, char** argv) {
   add_softmax_term(app, "precision", o.precision_weight, o.precision_temperature,
                    "the term asking for correct mutual nearest-neighbour matches rather than more "
                    "of them: 1 - the dual softmax's share on the correspondences (0: off)");
+  add_softmax_term(app, "false_match", o.false_match_weight, o.false_match_temperature,
+                   "the term against false mutual nearest-neighbour matches alone: the dual "
+                   "softmax's mass on non-correspondences per keypoint (0: off)");
   app.add_option("--pairs_per_image", o.pairs_per_image, "Warped pairs made from each image")
       ->capture_default_str();
   app.add_option("--max_num_features", o.max_num_features, "Features per image")

@@ -1,5 +1,6 @@
 #include "fastap.hpp"
 
+#include <algorithm>
 #include <limits>
 
 namespace featurebooster {
@@ -84,15 +85,31 @@ torch::Tensor matching_nce(const torch::Tensor& distances, const torch::Tensor& 
   return 0.5 * (one_way(logits, labels) + one_way(logits.t(), labels.t()));
 }
 
+namespace {
+
+// Soft mutual nearest neighbours: softmax over each row times softmax over each column of the
+// matching term's logits, ignored entries left out (a large finite logit, not -inf, so that a
+// row or column that is all ignored gives no NaN).
+torch::Tensor dual_softmax(const torch::Tensor& distances, const torch::Tensor& labels,
+                           double max_distance, double temperature) {
+  const torch::Tensor logits =
+      softmax_logits(distances, max_distance, temperature).masked_fill(labels == -1, -1e9);
+  return torch::softmax(logits, 1) * torch::softmax(logits, 0) * (labels != -1).to(logits.dtype());
+}
+
+}  // namespace
+
 torch::Tensor mutual_precision_loss(const torch::Tensor& distances, const torch::Tensor& labels,
                                     double max_distance, double temperature) {
-  const torch::Tensor kept = labels != -1;
-  // A large finite logit, not -inf: a row or column that is all ignored must not give NaN.
-  const torch::Tensor logits =
-      softmax_logits(distances, max_distance, temperature).masked_fill(~kept, -1e9);
-  const torch::Tensor p = torch::softmax(logits, 1) * torch::softmax(logits, 0);
-  const torch::Tensor matched = (p * kept.to(p.dtype())).sum();
-  return 1.0 - (p * (labels == 1).to(p.dtype())).sum() / matched.clamp_min(1e-12);
+  const torch::Tensor p = dual_softmax(distances, labels, max_distance, temperature);
+  return 1.0 - (p * (labels == 1).to(p.dtype())).sum() / p.sum().clamp_min(1e-12);
+}
+
+torch::Tensor mutual_false_matches(const torch::Tensor& distances, const torch::Tensor& labels,
+                                   double max_distance, double temperature) {
+  const torch::Tensor p = dual_softmax(distances, labels, max_distance, temperature);
+  const double keypoints = 0.5 * static_cast<double>(labels.size(0) + labels.size(1));
+  return (p * (labels == 0).to(p.dtype())).sum() / std::max(keypoints, 1.0);
 }
 
 torch::Tensor distillation_kl(const torch::Tensor& distances, const torch::Tensor& teacher,

@@ -42,6 +42,12 @@ torch::Tensor matching_nce(const torch::Tensor& distances, const torch::Tensor& 
 torch::Tensor mutual_precision_loss(const torch::Tensor& distances, const torch::Tensor& labels,
                                     double max_distance, double temperature);
 
+// The same soft mutual matches' mass on non-correspondences (label 0), per keypoint (the mean of
+// the two images' counts): the false mutual matches alone, so that, unlike the share above,
+// uncertain correct matches are not given up to raise it.
+torch::Tensor mutual_false_matches(const torch::Tensor& distances, const torch::Tensor& labels,
+                                   double max_distance, double temperature);
+
 // Distillation from a teacher's distances (constants): each row's softmax over the other image's
 // keypoints, logits -distance / (max_distance * temperature), should be the teacher's; the mean
 // over rows of KL(teacher || student), averaged with the same over the columns. Unlike the
