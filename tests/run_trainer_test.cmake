@@ -33,7 +33,7 @@ if(NOT want STREQUAL got)
   message(FATAL_ERROR "--init a.safetensors with 0 steps changed the weights")
 endif()
 # Distillation runs with a teacher (here the model itself, binary of as many bits), alongside the
-# precision term, and the teacher and its weight come together or not at all.
+# precision and false-match terms, and the teacher and its weight come together or not at all.
 train(t 2 --init ${WORK_DIR}/a.safetensors --teacher ${WORK_DIR}/a.safetensors --distill_weight 1
       --precision_weight 1 --false_match_weight 1)
 foreach(half "--teacher;${WORK_DIR}/a.safetensors" "--distill_weight;1")
