@@ -7,6 +7,10 @@ paper's columns. Python 3 standard library only.
 
     eth_sfm_scripts/run_benchmark.py --dataset_path Fountain --workspace_path runs/Fountain \
         --method sift --method rootsift --method SIFT+Boost-F --method SIFT+Boost-B
+
+With --gt_path (ground-truth cameras: Strecha NAME.camera files or a COLMAP model), each model
+is also scored by `colmap_boost eval_sfm`: camera-centre error after a similarity alignment and
+pairwise rotation error.
 """
 import argparse
 import json
@@ -26,6 +30,25 @@ COLUMNS = [  # (stats key, header, format)
     ("num_inlier_pairs", "inlier pairs", "{:d}"),
     ("num_inlier_matches", "inlier matches", "{:d}"),
 ]
+GT_COLUMNS = [  # from `colmap_boost eval_sfm`, with --gt_path
+    ("centre_rmse", "centre RMSE", "{:.4f}"),
+    ("centre_max", "centre max", "{:.4f}"),
+    ("rotation_median_deg", "rot. median (deg)", "{:.3f}"),
+    ("rotation_max_deg", "rot. max (deg)", "{:.3f}"),
+]
+
+
+def evaluate_against_gt(args, method, workspace, stats):
+    result = os.path.join(workspace, "eval_sfm.json")
+    command = [args.colmap_boost, "eval_sfm", "--model_path", os.path.join(workspace, "sparse"),
+               "--gt_path", args.gt_path, "--output_path", result]
+    if subprocess.run(command).returncode != 0:
+        print("[%s] eval_sfm failed" % method, file=sys.stderr)
+        return None
+    with open(result) as f:
+        stats.update({key: value for key, value in json.load(f).items()
+                      if key in {k for k, _, _ in GT_COLUMNS}})
+    return stats
 
 
 def run_method(args, method, index):
@@ -54,18 +77,19 @@ def run_method(args, method, index):
             return None
         print("[%s] done in %.0f s" % (method, time.time() - start), file=sys.stderr)
     with open(stats) as f:
-        return json.load(f)
+        result = json.load(f)
+    return evaluate_against_gt(args, method, workspace, result) if args.gt_path else result
 
 
-def print_table(rows, out):
-    headers = ["method"] + [h for _, h, _ in COLUMNS]
+def print_table(rows, out, columns):
+    headers = ["method"] + [h for _, h, _ in columns]
     cells = []
     for method, stats in rows:
         if stats is None:
-            cells.append([method] + ["failed"] + [""] * (len(COLUMNS) - 1))
+            cells.append([method] + ["failed"] + [""] * (len(columns) - 1))
         else:
             cells.append([stats.get("method", method)] +
-                         [fmt.format(stats[key]) for key, _, fmt in COLUMNS])
+                         [fmt.format(stats[key]) for key, _, fmt in columns])
     widths = [max(len(r[i]) for r in cells + [headers]) for i in range(len(headers))]
     line = lambda r: "| " + " | ".join(c.ljust(w) for c, w in zip(r, widths)) + " |"
     print(line(headers), file=out)
@@ -87,15 +111,20 @@ def main():
     p.add_argument("--mapper_args", default="")
     p.add_argument("--overwrite", action="store_true", help="rerun methods that already have stats")
     p.add_argument("--output_path", help="also write the table (Markdown) here")
+    p.add_argument("--gt_path", help="ground-truth cameras (Strecha .camera files or a COLMAP "
+                                     "model): adds eval_sfm's accuracy columns")
     args = p.parse_args()
     if not os.path.isdir(os.path.join(args.dataset_path, "images")):
         p.error("%s has no images/ folder" % args.dataset_path)
     methods = args.methods or ["sift", "rootsift", "SIFT+Boost-F", "SIFT+Boost-B"]
+    if args.gt_path and not os.path.isdir(args.gt_path):
+        p.error("--gt_path %s is not a folder" % args.gt_path)
     rows = [(m, run_method(args, m, i)) for i, m in enumerate(methods)]
-    print_table(rows, sys.stdout)
+    columns = COLUMNS + (GT_COLUMNS if args.gt_path else [])
+    print_table(rows, sys.stdout, columns)
     if args.output_path:
         with open(args.output_path, "w") as f:
-            print_table(rows, f)
+            print_table(rows, f, columns)
     return 0 if all(s is not None for _, s in rows) else 1
 
 

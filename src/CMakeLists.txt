@@ -21,6 +21,7 @@ add_library(featurebooster
   evaluation.cpp
   feature_files.cpp
   file_io.cpp
+  output_files.cpp
   geometry.cpp
   matcher.cpp
   model_loading.cpp
@@ -29,6 +30,7 @@ add_library(featurebooster
   pickle_state_dict.cpp
   plots.cpp
   safetensors.cpp
+  sfm_evaluation.cpp
   torch_checkpoint.cpp
   zip_archive.cpp
   "${CMAKE_CURRENT_BINARY_DIR}/registry_data.cpp")

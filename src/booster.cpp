@@ -12,15 +12,32 @@
 namespace featurebooster {
 namespace {
 
-void check_finite(const RowMatrixXf& m, const char* what) {
+// The first row holding a NaN or infinite value, or -1.
+Eigen::Index first_non_finite_row(const RowMatrixXf& m) {
   // x * 0 is 0 for finite x and NaN otherwise: one vectorised sum instead of Eigen's
   // allFinite(), which took 2 % of an int8 boost.
-  if ((m.array() * 0.0F).sum() == 0.0F) return;
+  if ((m.array() * 0.0F).sum() == 0.0F) return -1;
   for (Eigen::Index i = 0; i < m.rows(); ++i) {
-    if (!m.row(i).allFinite()) {
-      throw Error(std::string(what) + " of keypoint " + std::to_string(i) +
-                  " contain NaN or infinite values");
-    }
+    if (!m.row(i).allFinite()) return i;
+  }
+  return -1;
+}
+
+void check_finite(const RowMatrixXf& m, const char* what) {
+  const Eigen::Index i = first_non_finite_row(m);
+  if (i >= 0) {
+    throw Error(std::string(what) + " of keypoint " + std::to_string(i) +
+                " contain NaN or infinite values");
+  }
+}
+
+// Finite weights can still overflow float32 (a corrupt 3e38): such outputs must not reach a
+// database as NaN descriptors or, thresholded, as arbitrary bits.
+void check_finite_output(const RowMatrixXf& out, const std::string& model) {
+  const Eigen::Index i = first_non_finite_row(out);
+  if (i >= 0) {
+    throw Error(model + " produced NaN or infinite descriptors (keypoint " + std::to_string(i) +
+                "): its weights overflow float32; they are corrupt or not trained for this input");
   }
 }
 
@@ -50,8 +67,9 @@ RowMatrixXf descriptors_from_mat(const ModelConfig& c, const cv::Mat& d) {
                     " columns of type " + std::to_string(d.type()));
       }
       return unpack_bits_pm1(mat_to_u8(d));
-    case DescriptorInput::kL2Normalized: {
-      if (d.type() == CV_8U) return sift_from_uint8(mat_to_u8(d));
+    case DescriptorInput::kL2Normalized:
+    case DescriptorInput::kL2FromRootSiftBytes: {
+      if (d.type() == CV_8U) return sift_input_from_uint8(c.descriptor_input, mat_to_u8(d));
       if (d.type() != CV_32F) throw Error("descriptors must be CV_8U or CV_32F");
       RowMatrixXf f = mat_to_f32(d);
       l2_normalize_rows(f);
@@ -167,10 +185,16 @@ RowMatrixXf Booster::boost(const RowMatrixXf& geometry, const RowMatrixXf& descr
   if (descriptors.rows() == 0) return RowMatrixXf(0, config_.output_dim);
   check_finite(geometry, "geometry values");
   check_finite(descriptors, "descriptor values");
-  if (!fast_) return network_->forward(geometry, descriptors);
-  RowMatrixXf out(descriptors.rows(), config_.output_dim);
-  fast_->forward(geometry.data(), descriptors.data(), static_cast<int>(descriptors.rows()),
-                 out.data(), detail::resolve_threads(engine_.num_threads));
+  RowMatrixXf out;
+  if (fast_) {
+    out.resize(descriptors.rows(), config_.output_dim);
+    fast_->forward(geometry.data(), descriptors.data(), static_cast<int>(descriptors.rows()),
+                   out.data(), detail::resolve_threads(engine_.num_threads));
+  } else {
+    out = network_->forward(geometry, descriptors);
+  }
+  // Every other entry point (raw buffers, binary, OpenCV) returns through here.
+  check_finite_output(out, model);
   return out;
 }
 

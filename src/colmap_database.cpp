@@ -1,17 +1,53 @@
 #include "featurebooster/colmap_database.hpp"
 
 #include <sqlite3.h>
+#include <unistd.h>
 
+#include <charconv>
 #include <cstring>
+#include <filesystem>
+#include <functional>
 
 #include "featurebooster/error.hpp"
+#include "output_files.hpp"
 
 namespace featurebooster {
 namespace {
 
 constexpr std::int64_t kMaxImageId = 2147483647;
+// How long a second process waits for the first one's write lock before giving up.
+constexpr int kBusyTimeoutMs = 60000;
 constexpr const char* kRequiredTables[] = {"cameras",     "images",  "keypoints",
                                            "descriptors", "matches", "two_view_geometries"};
+
+std::string sqlite_message(sqlite3* db, int rc) {
+  if (rc == SQLITE_BUSY || rc == SQLITE_LOCKED) {
+    return "the database is locked by another process (another colmap_boost or colmap?); waited " +
+           std::to_string(kBusyTimeoutMs / 1000) + " s";
+  }
+  return sqlite3_errmsg(db);
+}
+
+// A blob of rows x cols items of `item` bytes, checked without overflow (rows of 2^60).
+bool blob_size_fits(std::int64_t rows, std::int64_t cols, std::size_t item, std::size_t bytes) {
+  if (rows < 0 || cols < 0) return false;
+  if (rows == 0 || cols == 0) return bytes == 0;
+  const auto r = static_cast<std::uint64_t>(rows);
+  const auto c = static_cast<std::uint64_t>(cols);
+  return r <= bytes && c <= bytes && r * c * item == bytes;
+}
+
+// A positive integer written by set_descriptor_state; anything else names the table's value.
+int parse_state_width(const std::string& path, const std::string& text) {
+  int value = 0;
+  const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), value);
+  if (ec != std::errc() || end != text.data() + text.size() || value <= 0 || value > 65536) {
+    throw Error(path + ": featurebooster_state holds width '" + text +
+                "', not a positive integer; the table is damaged (restore from a backup, or run "
+                "`colmap_boost restore`)");
+  }
+  return value;
+}
 
 // One prepared statement; errors name the database and the SQL.
 class Statement {
@@ -42,7 +78,8 @@ class Statement {
     const int rc = sqlite3_step(stmt_);
     if (rc == SQLITE_ROW) return true;
     if (rc == SQLITE_DONE) return false;
-    throw Error(path_ + ": " + sqlite3_errmsg(sqlite3_db_handle(stmt_)) + " (in: " + sql_ + ")");
+    throw Error(path_ + ": " + sqlite_message(sqlite3_db_handle(stmt_), rc) + " (in: " + sql_ +
+                ")");
   }
   std::int64_t integer(int col) const { return sqlite3_column_int64(stmt_, col); }
   std::string text(int col) const {
@@ -83,15 +120,24 @@ std::pair<image_t, image_t> image_ids_of_pair(std::int64_t id) {
 }
 
 ColmapDatabase::ColmapDatabase(const std::string& path, Mode mode) : path_(path) {
-  const int flags = mode == Mode::kReadOnly ? SQLITE_OPEN_READONLY : SQLITE_OPEN_READWRITE;
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path, ec)) {
+    throw Error("cannot open COLMAP database '" + path + "': no such file");
+  }
+  // A reader opens read-write where it may, made read-only by query_only: SQLite removes a WAL
+  // database's -wal and -shm files when its last connection closes, which a read-only
+  // connection cannot do, so it would leave them beside the user's database.
+  const bool writable = mode == Mode::kReadWrite || access(path.c_str(), W_OK) == 0;
+  const int flags = writable ? SQLITE_OPEN_READWRITE : SQLITE_OPEN_READONLY;
   if (sqlite3_open_v2(path.c_str(), &db_, flags, nullptr) != SQLITE_OK) {
     const std::string message = db_ != nullptr ? sqlite3_errmsg(db_) : "out of memory";
     sqlite3_close(db_);
     db_ = nullptr;
     throw Error("cannot open COLMAP database '" + path + "': " + message);
   }
-  sqlite3_busy_timeout(db_, 10000);
+  sqlite3_busy_timeout(db_, kBusyTimeoutMs);
   try {
+    if (mode == Mode::kReadOnly) exec("PRAGMA query_only = 1");
     for (const char* table : kRequiredTables) {
       if (!table_exists(db_, path_, table)) {
         throw Error("'" + path + "' is not a COLMAP database (no table '" + table + "')");
@@ -106,10 +152,13 @@ ColmapDatabase::ColmapDatabase(const std::string& path, Mode mode) : path_(path)
 
 ColmapDatabase::~ColmapDatabase() { sqlite3_close(db_); }
 
-void ColmapDatabase::exec(const std::string& sql) {
+void ColmapDatabase::exec(const std::string& sql) const {
   char* message = nullptr;
-  if (sqlite3_exec(db_, sql.c_str(), nullptr, nullptr, &message) != SQLITE_OK) {
-    const std::string text = message != nullptr ? message : "unknown error";
+  const int rc = sqlite3_exec(db_, sql.c_str(), nullptr, nullptr, &message);
+  if (rc != SQLITE_OK) {
+    const std::string text = rc == SQLITE_BUSY || rc == SQLITE_LOCKED ? sqlite_message(db_, rc)
+                             : message != nullptr                     ? message
+                                                                      : "unknown error";
     sqlite3_free(message);
     throw Error(path_ + ": " + text + " (in: " + sql + ")");
   }
@@ -117,10 +166,15 @@ void ColmapDatabase::exec(const std::string& sql) {
 
 std::vector<ColmapImage> ColmapDatabase::images() const {
   Statement s(db_, path_,
-              "SELECT i.image_id, i.name, i.camera_id, c.width, c.height FROM images i "
-              "JOIN cameras c ON i.camera_id = c.camera_id ORDER BY i.image_id");
+              "SELECT i.image_id, i.name, i.camera_id, c.width, c.height, c.camera_id IS NULL "
+              "FROM images i LEFT JOIN cameras c ON i.camera_id = c.camera_id ORDER BY i.image_id");
   std::vector<ColmapImage> out;
   while (s.step()) {
+    if (s.integer(5) != 0) {
+      throw Error(path_ + ": image '" + s.text(1) + "' (id " + std::to_string(s.integer(0)) +
+                  ") refers to camera " + std::to_string(s.integer(2)) +
+                  ", which the cameras table lacks");
+    }
     out.push_back({s.integer(0), s.text(1), s.integer(2), static_cast<int>(s.integer(3)),
                    static_cast<int>(s.integer(4))});
   }
@@ -134,8 +188,7 @@ RowMatrixXf ColmapDatabase::keypoints(image_t image_id) const {
   const std::int64_t rows = s.integer(0);
   const std::int64_t cols = s.integer(1);
   const std::vector<unsigned char> data = s.blob(2);
-  if (rows < 0 || (cols != 2 && cols != 4 && cols != 6) ||
-      data.size() != static_cast<std::size_t>(rows * cols) * 4) {
+  if ((cols != 2 && cols != 4 && cols != 6) || !blob_size_fits(rows, cols, 4, data.size())) {
     throw Error(path_ + ": keypoints of image " + std::to_string(image_id) + " are malformed (" +
                 std::to_string(rows) + " x " + std::to_string(cols) + ", " +
                 std::to_string(data.size()) + " bytes)");
@@ -164,8 +217,10 @@ DescriptorBlob read_blob(sqlite3* db, const std::string& path, const std::string
   b.rows = s.integer(0);
   b.cols = s.integer(1);
   b.data = s.blob(2);
-  if (b.rows < 0 || b.cols < 0 || b.data.size() != static_cast<std::size_t>(b.rows * b.cols)) {
-    throw Error(path + ": " + table + " of image " + std::to_string(image_id) + " are malformed");
+  if (!blob_size_fits(b.rows, b.cols, 1, b.data.size())) {
+    throw Error(path + ": " + table + " of image " + std::to_string(image_id) + " are malformed (" +
+                std::to_string(b.rows) + " x " + std::to_string(b.cols) + ", " +
+                std::to_string(b.data.size()) + " bytes)");
   }
   return b;
 }
@@ -197,7 +252,11 @@ DescriptorState ColmapDatabase::descriptor_state() const {
     const std::string key = s.text(0);
     if (key == "descriptor_kind") state.kind = s.text(1);
     if (key == "model") state.model = s.text(1);
-    if (key == "width") state.width = std::stoi(s.text(1));
+    if (key == "width") state.width = parse_state_width(path_, s.text(1));
+  }
+  if (state.kind != "sift_uint8" && state.kind != "float32" && state.kind != "binary") {
+    throw Error(path_ + ": featurebooster_state holds descriptor kind '" + state.kind +
+                "' (expected sift_uint8, float32 or binary)");
   }
   return state;
 }
@@ -238,9 +297,13 @@ std::size_t ColmapDatabase::restore_original_descriptors() {
   for (image_t id : ids) {
     write_descriptors(id, read_blob(db_, path_, "featurebooster_original_descriptors", id));
   }
-  exec("DROP TABLE featurebooster_original_descriptors");
-  exec("DROP TABLE IF EXISTS featurebooster_state");
+  drop_project_tables();
   return ids.size();
+}
+
+void ColmapDatabase::drop_project_tables() {
+  exec("DROP TABLE IF EXISTS featurebooster_original_descriptors");
+  exec("DROP TABLE IF EXISTS featurebooster_state");
 }
 
 void ColmapDatabase::write_matches(image_t id1, image_t id2, const MatchList& matches) {
@@ -265,7 +328,7 @@ MatchList ColmapDatabase::read_matches(image_t id1, image_t id2) const {
   MatchList out;
   if (!s.step()) return out;
   const std::vector<unsigned char> data = s.blob(2);
-  if (s.integer(1) != 2 || data.size() != static_cast<std::size_t>(s.integer(0)) * 8) {
+  if (s.integer(1) != 2 || !blob_size_fits(s.integer(0), 2, 4, data.size())) {
     throw Error(path_ + ": matches of pair " + std::to_string(pair_id(id1, id2)) +
                 " are malformed");
   }
@@ -283,6 +346,73 @@ void ColmapDatabase::delete_matches_and_geometries(image_t id1, image_t id2) {
     s.bind(1, pair_id(id1, id2));
     s.step();
   }
+}
+
+void ColmapDatabase::clear_matches_and_geometries() {
+  exec("DELETE FROM matches");
+  exec("DELETE FROM two_view_geometries");
+}
+
+namespace {
+
+std::vector<std::string> column_names(sqlite3* db, const std::string& path,
+                                      const std::string& schema, const std::string& table) {
+  Statement s(db, path, "PRAGMA " + schema + ".table_info(" + table + ")");
+  std::vector<std::string> names;
+  while (s.step()) names.push_back(s.text(1));
+  return names;
+}
+
+}  // namespace
+
+void ColmapDatabase::replace_pairs_from(const std::string& staging_path,
+                                        const std::vector<std::pair<image_t, image_t>>& pairs,
+                                        const std::function<void()>& check) {
+  {
+    Statement attach(db_, path_, "ATTACH DATABASE ? AS featurebooster_staging");
+    attach.bind_text(1, staging_path);
+    attach.step();
+  }
+  // DETACH is refused inside the transaction that used the copy: it runs after it ends.
+  struct Detach {
+    sqlite3* db;
+    ~Detach() {
+      sqlite3_exec(db, "DETACH DATABASE featurebooster_staging", nullptr, nullptr, nullptr);
+    }
+  } detach{db_};
+  Transaction transaction(*this);
+  if (check) check();
+  exec("CREATE TEMP TABLE featurebooster_pairs (pair_id INTEGER PRIMARY KEY)");
+  for (const auto& [a, b] : pairs) {
+    Statement s(db_, path_, "INSERT OR IGNORE INTO temp.featurebooster_pairs VALUES (?)");
+    s.bind(1, pair_id(a, b));
+    s.step();
+  }
+  const std::string in_pairs = " WHERE pair_id IN (SELECT pair_id FROM temp.featurebooster_pairs)";
+  for (const char* table : {"matches", "two_view_geometries"}) {
+    // The columns this database has: a newer COLMAP may have added some to the copy.
+    std::string columns;
+    for (const std::string& c : column_names(db_, path_, "main", table)) {
+      columns += (columns.empty() ? "\"" : ", \"") + c + "\"";
+    }
+    exec(std::string("DELETE FROM main.") + table + in_pairs);
+    exec(std::string("INSERT INTO main.") + table + " (" + columns + ") SELECT " + columns +
+         " FROM featurebooster_staging." + table + in_pairs);
+  }
+  exec("DROP TABLE temp.featurebooster_pairs");
+  transaction.commit();
+}
+
+std::int64_t ColmapDatabase::data_version() const {
+  Statement s(db_, path_, "PRAGMA main.data_version");
+  s.step();
+  return s.integer(0);
+}
+
+std::string ColmapDatabase::journal_mode() const {
+  Statement s(db_, path_, "PRAGMA main.journal_mode");
+  s.step();
+  return s.text(0);
 }
 
 std::int64_t ColmapDatabase::num_matched_pairs() const {
@@ -311,20 +441,38 @@ void ColmapDatabase::Transaction::commit() {
   done_ = true;
 }
 
-void copy_database(const std::string& from, const std::string& to) {
-  const ColmapDatabase source(from, ColmapDatabase::Mode::kReadOnly);
+ColmapDatabase::ReadTransaction::ReadTransaction(const ColmapDatabase& db) : db_(db) {
+  db_.exec("BEGIN");
+  // The snapshot starts at the first read, not at BEGIN.
+  table_exists(db_.db_, db_.path_, "images");
+}
+
+ColmapDatabase::ReadTransaction::~ReadTransaction() {
+  sqlite3_exec(db_.db_, "COMMIT", nullptr, nullptr, nullptr);
+}
+
+void ColmapDatabase::copy_to(const std::string& to) const {
   sqlite3* dest = nullptr;
-  if (sqlite3_open_v2(to.c_str(), &dest, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE, nullptr) !=
-      SQLITE_OK) {
+  if (sqlite3_open_v2(to.c_str(), &dest, SQLITE_OPEN_READWRITE, nullptr) != SQLITE_OK) {
     sqlite3_close(dest);
     throw Error("cannot create database '" + to + "'");
   }
-  sqlite3_backup* backup = sqlite3_backup_init(dest, "main", source.handle(), "main");
-  const bool ok = backup != nullptr && sqlite3_backup_step(backup, -1) == SQLITE_DONE;
+  sqlite3_busy_timeout(dest, kBusyTimeoutMs);
+  sqlite3_backup* backup = sqlite3_backup_init(dest, "main", db_, "main");
+  const int rc = backup != nullptr ? sqlite3_backup_step(backup, -1) : SQLITE_ERROR;
   sqlite3_backup_finish(backup);
-  const std::string message = sqlite3_errmsg(dest);
+  const std::string message =
+      rc == SQLITE_BUSY || rc == SQLITE_LOCKED ? sqlite_message(dest, rc) : sqlite3_errmsg(dest);
   sqlite3_close(dest);
-  if (!ok) throw Error("cannot copy '" + from + "' to '" + to + "': " + message);
+  if (rc != SQLITE_DONE) throw Error("cannot copy '" + path_ + "' to '" + to + "': " + message);
+}
+
+void copy_database(const std::string& from, const std::string& to) {
+  if (std::filesystem::exists(to)) throw Error("database '" + to + "' exists; remove it first");
+  const ColmapDatabase source(from, ColmapDatabase::Mode::kReadOnly);
+  detail::TemporaryFile tmp(to);
+  source.copy_to(tmp.path());
+  tmp.publish_no_replace();
 }
 
 }  // namespace featurebooster

@@ -7,12 +7,14 @@
 #include <fstream>
 #include <map>
 #include <mutex>
+#include <set>
 #include <sstream>
 
 #include "featurebooster/booster.hpp"
 #include "featurebooster/error.hpp"
 #include "featurebooster/geometry.hpp"
 #include "file_io.hpp"
+#include "output_files.hpp"
 #include "parallel.hpp"
 
 namespace featurebooster {
@@ -46,6 +48,11 @@ DescriptorBlob boosted_blob(const RowMatrixXf& out, bool binary) {
   return b;
 }
 
+// The boosted blob of an image without keypoints: 0 rows of the boosted width.
+DescriptorBlob featureless_blob(const ModelConfig& c) {
+  return {0, c.binary ? c.output_dim / 8 : static_cast<std::int64_t>(c.output_dim) * 4, {}};
+}
+
 struct ImageJob {
   ColmapImage image;
   RowMatrixXf keypoints;
@@ -56,13 +63,14 @@ struct ImageJob {
 void boost_in_place(const std::string& path, const BoostDatabaseOptions& o, const Booster& booster,
                     BoostDatabaseSummary& summary) {
   ColmapDatabase db(path, ColmapDatabase::Mode::kReadWrite);
+  // The check runs under the write lock: a second boost waits here, then sees the first's work.
+  ColmapDatabase::Transaction transaction(db);
   if (db.is_boosted()) {
     const DescriptorState s = db.descriptor_state();
     throw Error("'" + o.database_path + "' is already boosted (" + s.model + ", " + s.kind +
                 "); run `colmap_boost restore` first");
   }
   const ModelConfig& c = booster.config();
-  ColmapDatabase::Transaction transaction(db);
   const std::vector<ColmapImage> images = db.images();
   const int threads = detail::resolve_threads(o.num_threads);
   const std::size_t batch = static_cast<std::size_t>(threads) * 2;
@@ -71,26 +79,33 @@ void boost_in_place(const std::string& path, const BoostDatabaseOptions& o, cons
     for (std::size_t i = start; i < std::min(images.size(), start + batch); ++i) {
       ImageJob job{
           images[i], db.keypoints(images[i].image_id), db.descriptors(images[i].image_id), {}};
-      if (job.original.rows == 0 && job.keypoints.rows() == 0) continue;
-      if (job.original.cols != c.descriptor_dim || job.original.rows != job.keypoints.rows()) {
+      const bool featureless = job.original.rows == 0 && job.keypoints.rows() == 0;
+      if (featureless && job.original.cols == 0) continue;  // no descriptors row at all
+      if (!featureless &&
+          (job.original.cols != c.descriptor_dim || job.original.rows != job.keypoints.rows())) {
         throw Error("image '" + job.image.name + "': " + std::to_string(job.keypoints.rows()) +
                     " keypoints and " + std::to_string(job.original.rows) + " x " +
                     std::to_string(job.original.cols) + " descriptors; model '" + c.name +
                     "' needs " + std::to_string(c.descriptor_dim) + "-byte SIFT descriptors");
       }
+      if (featureless) job.boosted = featureless_blob(c);
       jobs.push_back(std::move(job));
     }
     detail::parallel_for(jobs.size(), threads, [&](std::size_t j) {
       ImageJob& job = jobs[j];
+      if (job.keypoints.rows() == 0) return;
       const RowMatrixXf geometry =
           geometry_from_colmap(job.keypoints, job.image.width, job.image.height);
-      job.boosted = boosted_blob(booster.boost(geometry, sift_from_uint8(blob_to_u8(job.original))),
-                                 c.binary);
+      job.boosted = boosted_blob(
+          booster.boost(geometry,
+                        sift_input_from_uint8(c.descriptor_input, blob_to_u8(job.original))),
+          c.binary);
     });
     for (const ImageJob& job : jobs) {
       db.save_original_descriptors(job.image.image_id, job.original);
       db.write_descriptors(job.image.image_id, job.boosted);
       summary.num_keypoints += static_cast<std::size_t>(job.keypoints.rows());
+      summary.num_featureless_images += job.keypoints.rows() == 0 ? 1 : 0;
       ++summary.num_images;
       if (o.fail_after_images > 0 && summary.num_images >= o.fail_after_images) {
         throw Error("failing on purpose after " + std::to_string(summary.num_images) + " images");
@@ -109,8 +124,9 @@ BoostDatabaseSummary boost_database(const BoostDatabaseOptions& o) {
   const auto start = Clock::now();
   const Booster booster = Booster::load(o.model, o.model_config, {parse_backend(o.backend), 1});
   const ModelConfig& c = booster.config();
-  if (c.descriptor_input != DescriptorInput::kL2Normalized || c.descriptor_dim != 128 ||
-      c.geometry != GeometryInput::kXYScaleOrientation) {
+  const bool sift_recipe = c.descriptor_input == DescriptorInput::kL2Normalized ||
+                           c.descriptor_input == DescriptorInput::kL2FromRootSiftBytes;
+  if (!sift_recipe || c.descriptor_dim != 128 || c.geometry != GeometryInput::kXYScaleOrientation) {
     throw Error("model '" + c.name + "' boosts " + c.feature +
                 " features; a COLMAP database holds SIFT (use a SIFT+Boost model)");
   }
@@ -121,17 +137,12 @@ BoostDatabaseSummary boost_database(const BoostDatabaseOptions& o) {
     if (fs::exists(o.output_database_path)) {
       throw Error("output database '" + o.output_database_path + "' exists; remove it first");
     }
-    // Work on a temporary copy, renamed only when complete: no half-written output.
-    const std::string tmp = o.output_database_path + ".tmp-featurebooster";
-    fs::remove(tmp);
-    try {
-      copy_database(o.database_path, tmp);
-      boost_in_place(tmp, o, booster, summary);
-      fs::rename(tmp, o.output_database_path);
-    } catch (...) {
-      fs::remove(tmp);
-      throw;
-    }
+    // Work on a temporary copy of our own, published only when complete and never over a file
+    // that appeared meanwhile: no half-written output, and of two runs one wins.
+    detail::TemporaryFile tmp(o.output_database_path);
+    ColmapDatabase(o.database_path, ColmapDatabase::Mode::kReadOnly).copy_to(tmp.path());
+    boost_in_place(tmp.path(), o, booster, summary);
+    tmp.publish_no_replace();
   }
   summary.seconds = seconds_since(start);
   return summary;
@@ -146,24 +157,43 @@ std::size_t restore_database(const std::string& database_path) {
 }
 
 MatchableDescriptors decode_descriptors(const DescriptorBlob& blob, const DescriptorState& state,
-                                        const std::string& raw_feature) {
+                                        const std::string& raw_feature, const std::string& image) {
   MatchableDescriptors d;
+  const std::string where = image.empty() ? std::string("descriptors") : "image '" + image + "'";
+  const auto unexpected = [&](const std::string& want) {
+    return Error(where + ": " + std::to_string(blob.cols) + "-byte descriptors, but the database " +
+                 "says it holds " + want + " (" + state.kind +
+                 (state.model.empty() ? "" : ", " + state.model) + ")");
+  };
   if (state.kind == "binary") {
-    if (blob.cols * 8 != state.width) throw Error("binary descriptors of unexpected width");
     d.binary = true;
+    if (blob.rows == 0) {  // featureless (also as earlier versions left them: 0 x 128)
+      d.bits.resize(0, state.width / 8);
+      return d;
+    }
+    if (blob.cols * 8 != state.width) throw unexpected(std::to_string(state.width / 8) + " bytes");
     d.bits = blob_to_u8(blob);
   } else if (state.kind == "float32") {
+    if (blob.rows == 0) {
+      d.floats.resize(0, state.width);
+      return d;
+    }
     if (blob.cols != static_cast<std::int64_t>(state.width) * 4) {
-      throw Error("float descriptors of unexpected width");
+      throw unexpected(std::to_string(state.width * 4) + " bytes");
     }
     d.floats.resize(blob.rows, state.width);
     if (!blob.data.empty()) std::memcpy(d.floats.data(), blob.data.data(), blob.data.size());
+  } else if (raw_feature != "sift" && raw_feature != "rootsift") {
+    throw Error("unknown raw feature '" + raw_feature + "' (sift or rootsift)");
+  } else if (blob.rows == 0) {
+    d.floats.resize(0, 128);
+  } else if (blob.cols != 128) {
+    // Not COLMAP's SIFT: boosted by something else, or our state table was lost.
+    throw unexpected("128-byte COLMAP SIFT");
   } else if (raw_feature == "rootsift") {
     d.floats = rootsift_from_uint8(blob_to_u8(blob));
-  } else if (raw_feature == "sift") {
-    d.floats = sift_from_uint8(blob_to_u8(blob));
   } else {
-    throw Error("unknown raw feature '" + raw_feature + "' (sift or rootsift)");
+    d.floats = sift_from_uint8(blob_to_u8(blob));
   }
   return d;
 }
@@ -181,13 +211,17 @@ MatchOptions default_match_options(const DescriptorState& state, const std::stri
 
 namespace {
 
-std::vector<std::pair<image_t, image_t>> read_pairs(const std::string& path,
-                                                    const std::vector<ColmapImage>& images) {
+using ImagePairs = std::vector<std::pair<image_t, image_t>>;
+
+// A pairs file's lines "NAME1 NAME2"; a pair listed twice (either order) is matched once.
+ImagePairs read_pairs(const std::string& path, const std::vector<ColmapImage>& images,
+                      std::size_t& num_duplicates) {
   std::map<std::string, image_t> ids;
   for (const auto& im : images) ids[im.name] = im.image_id;
   std::ifstream in(path);
   if (!in) throw Error("cannot read match list '" + path + "'");
-  std::vector<std::pair<image_t, image_t>> pairs;
+  ImagePairs pairs;
+  std::set<std::int64_t> seen;
   std::string line;
   int number = 0;
   while (std::getline(in, line)) {
@@ -201,6 +235,13 @@ std::vector<std::pair<image_t, image_t>> read_pairs(const std::string& path,
         throw Error(path + ":" + std::to_string(number) + ": no image named '" + name + "'");
       }
     }
+    if (a == b) {
+      throw Error(path + ":" + std::to_string(number) + ": image '" + a + "' paired with itself");
+    }
+    if (!seen.insert(pair_id(ids[a], ids[b])).second) {
+      ++num_duplicates;
+      continue;
+    }
     pairs.emplace_back(ids[a], ids[b]);
   }
   return pairs;
@@ -208,31 +249,87 @@ std::vector<std::pair<image_t, image_t>> read_pairs(const std::string& path,
 
 }  // namespace
 
-MatchDatabaseSummary match_database(const MatchDatabaseOptions& o) {
-  ColmapDatabase db(o.database_path, ColmapDatabase::Mode::kReadWrite);
-  const DescriptorState state = db.descriptor_state();
+namespace {
+
+// What match_database reads, all from one snapshot of the database.
+struct MatchInput {
+  DescriptorState state;
+  ImagePairs pairs;
+  std::map<image_t, MatchableDescriptors> descriptors;
+  std::int64_t data_version = 0;
+};
+
+MatchInput read_match_input(const ColmapDatabase& db, const MatchDatabaseOptions& o,
+                            MatchDatabaseSummary& summary, detail::TemporaryFile* staging) {
+  const ColmapDatabase::ReadTransaction snapshot(db);
+  MatchInput in;
+  in.data_version = db.data_version();
+  in.state = db.descriptor_state();
   const std::vector<ColmapImage> images = db.images();
-  MatchDatabaseSummary summary;
+  ImagePairs candidates;
   if (o.match_type == "exhaustive") {
     for (std::size_t i = 0; i < images.size(); ++i) {
       for (std::size_t j = i + 1; j < images.size(); ++j) {
-        summary.pairs.emplace_back(images[i].image_id, images[j].image_id);
+        candidates.emplace_back(images[i].image_id, images[j].image_id);
       }
     }
   } else if (o.match_type == "pairs") {
-    summary.pairs = read_pairs(o.match_list_path, images);
+    candidates = read_pairs(o.match_list_path, images, summary.num_duplicate_pairs);
   } else {
     throw Error("unknown match type '" + o.match_type + "' (exhaustive or pairs)");
   }
-
-  std::map<image_t, MatchableDescriptors> descriptors;
-  for (const auto& [a, b] : summary.pairs) {
+  std::map<image_t, std::string> names;
+  for (const auto& im : images) names[im.image_id] = im.name;
+  for (const auto& [a, b] : candidates) {
     for (image_t id : {a, b}) {
-      if (descriptors.count(id) == 0) {
-        descriptors[id] = decode_descriptors(db.descriptors(id), state, o.raw_feature);
+      if (in.descriptors.count(id) == 0) {
+        in.descriptors[id] =
+            decode_descriptors(db.descriptors(id), in.state, o.raw_feature, names[id]);
       }
     }
   }
+  for (const auto& [a, b] : candidates) {
+    const auto size = [&](image_t id) {
+      const MatchableDescriptors& d = in.descriptors.at(id);
+      return d.binary ? d.bits.rows() : d.floats.rows();
+    };
+    if (size(a) == 0 || size(b) == 0) {
+      ++summary.num_featureless_pairs;
+    } else {
+      in.pairs.emplace_back(a, b);
+    }
+  }
+  if (staging != nullptr) db.copy_to(staging->path());
+  return in;
+}
+
+void check_unchanged(const ColmapDatabase& db, const MatchInput& in) {
+  if (db.data_version() != in.data_version) {
+    throw Error("'" + db.path() +
+                "' was changed by another process while matching; nothing was written (run "
+                "match again)");
+  }
+}
+
+void write_matches(ColmapDatabase& db, const ImagePairs& pairs,
+                   const std::vector<MatchList>& results) {
+  for (std::size_t p = 0; p < pairs.size(); ++p) {
+    db.delete_matches_and_geometries(pairs[p].first, pairs[p].second);
+    db.write_matches(pairs[p].first, pairs[p].second, results[p]);
+  }
+}
+
+}  // namespace
+
+MatchDatabaseSummary match_database(const MatchDatabaseOptions& o) {
+  ColmapDatabase db(o.database_path, ColmapDatabase::Mode::kReadWrite);
+  MatchDatabaseSummary summary;
+  // Verification runs on a staging copy, so a failed verification leaves the database as it was.
+  std::optional<detail::TemporaryFile> staging;
+  if (o.verify) staging.emplace(o.database_path + ".staging");
+  MatchInput in = read_match_input(db, o, summary, staging ? &*staging : nullptr);
+  summary.pairs = in.pairs;
+  const DescriptorState& state = in.state;
   summary.options = default_match_options(state, o.raw_feature);
   // A ratio of 1 or more, or a negative distance, switches that test off.
   if (o.max_ratio) {
@@ -249,8 +346,8 @@ MatchDatabaseSummary match_database(const MatchDatabaseOptions& o) {
   std::mutex progress_mutex;
   const auto start = Clock::now();
   detail::parallel_for(summary.pairs.size(), o.num_threads, [&](std::size_t p) {
-    const MatchableDescriptors& d1 = descriptors.at(summary.pairs[p].first);
-    const MatchableDescriptors& d2 = descriptors.at(summary.pairs[p].second);
+    const MatchableDescriptors& d1 = in.descriptors.at(summary.pairs[p].first);
+    const MatchableDescriptors& d2 = in.descriptors.at(summary.pairs[p].second);
     results[p] = summary.binary ? match_binary(d1.bits, d2.bits, summary.options)
                                 : match_float(d1.floats, d2.floats, summary.options);
     const std::size_t finished = ++done;
@@ -260,15 +357,23 @@ MatchDatabaseSummary match_database(const MatchDatabaseOptions& o) {
     }
   });
   summary.seconds = seconds_since(start);
+  for (const MatchList& m : results) summary.num_matches += m.size();
 
-  ColmapDatabase::Transaction transaction(db);
-  for (std::size_t p = 0; p < summary.pairs.size(); ++p) {
-    const auto [a, b] = summary.pairs[p];
-    db.delete_matches_and_geometries(a, b);
-    db.write_matches(a, b, results[p]);
-    summary.num_matches += results[p].size();
+  if (staging) {
+    {
+      ColmapDatabase copy(staging->path(), ColmapDatabase::Mode::kReadWrite);
+      ColmapDatabase::Transaction transaction(copy);
+      write_matches(copy, summary.pairs, results);
+      transaction.commit();
+    }
+    o.verify(staging->path(), summary.pairs);
+    db.replace_pairs_from(staging->path(), summary.pairs, [&] { check_unchanged(db, in); });
+  } else {
+    ColmapDatabase::Transaction transaction(db);
+    check_unchanged(db, in);
+    write_matches(db, summary.pairs, results);
+    transaction.commit();
   }
-  transaction.commit();
   return summary;
 }
 

@@ -1,8 +1,12 @@
 #include "featurebooster/config.hpp"
 
 #include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <filesystem>
 #include <fstream>
-#include <type_traits>
+#include <iterator>
+#include <limits>
 
 #include "featurebooster/error.hpp"
 #include "registry_data.hpp"
@@ -35,7 +39,8 @@ constexpr EnumName<GeometryInput> kGeometries[] = {
 constexpr EnumName<DescriptorInput> kDescriptorInputs[] = {
     {DescriptorInput::kL2Normalized, "l2_normalized"},
     {DescriptorInput::kBitsPlusMinusOne, "bits_pm1"},
-    {DescriptorInput::kFloat, "float"}};
+    {DescriptorInput::kFloat, "float"},
+    {DescriptorInput::kL2FromRootSiftBytes, "l2_from_rootsift_bytes"}};
 
 template <typename Enum, std::size_t N>
 Enum parse_enum(const EnumName<Enum> (&table)[N], const std::string& text, const char* field) {
@@ -56,35 +61,150 @@ std::string enum_name(const EnumName<Enum> (&table)[N], Enum value) {
   return "?";
 }
 
-// Integers must be written as integers: 4.5 layers is an error, not 4.
-bool integral_json(const json& v) {
-  if (v.is_array()) return std::all_of(v.begin(), v.end(), integral_json);
-  return v.is_number_integer();
-}
+// Every key a model configuration may hold: what to_json() writes, "base" (a registry entry
+// the other keys override) and "weights" (a user JSON's weights file, read by load_model).
+// Anything else is most likely a typo that would silently leave a default in place.
+constexpr const char* kConfigKeys[] = {
+    "name", "feature", "keypoint_dim", "keypoint_encoder", "descriptor_dim", "descriptor_encoder",
+    "attentional_layers", "attention", "num_heads", "last_activation", "l2_normalization",
+    "output_dim", "binary", "layer_norm_eps", "geometry", "descriptor_input", "opencv_size_divisor",
+    "match", "reduced_precision",
+    // not written by to_json():
+    "base", "weights"};
+constexpr const char* kMatchKeys[] = {"max_ratio", "max_distance"};
 
-template <typename T>
-void read_field(const json& j, const char* key, T& out) {
-  if (!j.contains(key)) return;
-  if constexpr (std::is_integral_v<T> && !std::is_same_v<T, bool>) {
-    if (!integral_json(j.at(key)))
-      throw Error("configuration field '" + std::string(key) + "' must be an integer");
-  }
-  if constexpr (std::is_same_v<T, std::vector<int>>) {
-    if (!j.at(key).is_array() || !integral_json(j.at(key))) {
-      throw Error("configuration field '" + std::string(key) + "' must be a list of integers");
+std::size_t edit_distance(const std::string& a, const std::string& b) {
+  std::vector<std::size_t> row(b.size() + 1);
+  for (std::size_t j = 0; j <= b.size(); ++j) row[j] = j;
+  for (std::size_t i = 1; i <= a.size(); ++i) {
+    std::size_t diagonal = row[0];
+    row[0] = i;
+    for (std::size_t j = 1; j <= b.size(); ++j) {
+      const std::size_t above = row[j];
+      row[j] = std::min({row[j] + 1, row[j - 1] + 1, diagonal + (a[i - 1] == b[j - 1] ? 0 : 1)});
+      diagonal = above;
     }
   }
-  try {
-    out = j.at(key).get<T>();
-  } catch (const json::exception& e) {
-    throw Error("configuration field '" + std::string(key) + "': " + e.what());
+  return row[b.size()];
+}
+
+template <std::size_t N>
+void refuse_unknown_keys(const json& j, const char* const (&known)[N], const std::string& where) {
+  for (const auto& item : j.items()) {
+    const std::string& key = item.key();
+    if (std::any_of(std::begin(known), std::end(known), [&](const char* k) { return key == k; })) {
+      continue;
+    }
+    std::string closest;
+    std::size_t best = 3;  // suggest only near misses
+    std::string all;
+    for (const char* k : known) {
+      all += std::string(all.empty() ? "" : ", ") + k;
+      const std::size_t d = edit_distance(key, k);
+      if (d < best) {
+        best = d;
+        closest = k;
+      }
+    }
+    throw Error(where + ": unknown key '" + key + "'" +
+                (closest.empty() ? "" : " (did you mean '" + closest + "'?)") +
+                "; known keys: " + all);
+  }
+}
+
+[[noreturn]] void field_error(const std::string& key, const std::string& message) {
+  throw Error("configuration field '" + key + "' " + message);
+}
+
+// JSON integers are 64-bit; get<int>() would silently truncate 99999999999. Integers must
+// also be written as integers: 4.5 layers is an error, not 4.
+int json_int(const json& v, const std::string& key, const char* expected) {
+  if (!v.is_number_integer()) field_error(key, expected);
+  const bool fits =
+      v.is_number_unsigned()
+          ? v.get<std::uint64_t>() <= static_cast<std::uint64_t>(std::numeric_limits<int>::max())
+          : v.get<std::int64_t>() >= std::numeric_limits<int>::min() &&
+                v.get<std::int64_t>() <= std::numeric_limits<int>::max();
+  if (!fits) field_error(key, "holds " + v.dump() + ", which does not fit a 32-bit integer");
+  return static_cast<int>(v.get<std::int64_t>());
+}
+
+// A finite number within a float's range (1e39 would become infinity).
+double json_number(const json& v, const std::string& key) {
+  if (!v.is_number()) field_error(key, "must be a number");
+  const double d = v.get<double>();
+  if (!std::isfinite(d) || std::abs(d) > std::numeric_limits<float>::max()) {
+    field_error(key, "holds " + v.dump() + ", which is not a finite number");
+  }
+  return d;
+}
+
+void read_int(const json& j, const char* key, int& out) {
+  if (j.contains(key)) out = json_int(j.at(key), key, "must be an integer");
+}
+
+void read_int_list(const json& j, const char* key, std::vector<int>& out) {
+  if (!j.contains(key)) return;
+  const json& v = j.at(key);
+  if (!v.is_array()) field_error(key, "must be a list of integers");
+  std::vector<int> values;
+  for (const json& item : v) values.push_back(json_int(item, key, "must be a list of integers"));
+  out = std::move(values);
+}
+
+void read_float(const json& j, const char* key, float& out) {
+  if (j.contains(key)) out = static_cast<float>(json_number(j.at(key), key));
+}
+
+void read_bool(const json& j, const char* key, bool& out) {
+  if (!j.contains(key)) return;
+  if (!j.at(key).is_boolean()) field_error(key, "must be true or false");
+  out = j.at(key).get<bool>();
+}
+
+std::string json_string(const json& j, const char* key) {
+  if (!j.at(key).is_string()) field_error(key, "must be a string");
+  return j.at(key).get<std::string>();
+}
+
+void read_string(const json& j, const char* key, std::string& out) {
+  if (j.contains(key)) out = json_string(j, key);
+}
+
+void read_string_list(const json& j, const char* key, std::vector<std::string>& out) {
+  if (!j.contains(key)) return;
+  const json& v = j.at(key);
+  if (!v.is_array() ||
+      !std::all_of(v.begin(), v.end(), [](const json& s) { return s.is_string(); })) {
+    field_error(key, "must be a list of strings");
+  }
+  out = v.get<std::vector<std::string>>();
+}
+
+template <typename Enum, std::size_t N>
+void read_enum(const json& j, const char* key, const EnumName<Enum> (&table)[N], Enum& out) {
+  if (j.contains(key)) out = parse_enum(table, json_string(j, key), key);
+}
+
+void check_match(const MatchDefaults& m, const std::string& where) {
+  if (m.max_ratio && !(*m.max_ratio > 0.0 && *m.max_ratio <= 1.0)) {
+    throw Error(where + "match.max_ratio must be in (0, 1], got " + std::to_string(*m.max_ratio));
+  }
+  if (m.max_distance && !(std::isfinite(*m.max_distance) && *m.max_distance >= 0.0)) {
+    throw Error(where + "match.max_distance must be a finite number >= 0, got " +
+                std::to_string(*m.max_distance));
   }
 }
 
 MatchDefaults parse_match(const json& j) {
+  if (!j.is_object()) field_error("match", "must be an object");
+  refuse_unknown_keys(j, kMatchKeys, "configuration field 'match'");
   MatchDefaults m;
-  if (j.contains("max_ratio")) m.max_ratio = j.at("max_ratio").get<double>();
-  if (j.contains("max_distance")) m.max_distance = j.at("max_distance").get<double>();
+  if (j.contains("max_ratio")) m.max_ratio = json_number(j.at("max_ratio"), "match.max_ratio");
+  if (j.contains("max_distance")) {
+    m.max_distance = json_number(j.at("max_distance"), "match.max_distance");
+  }
+  check_match(m, "configuration field ");
   return m;
 }
 
@@ -103,12 +223,14 @@ const json& feature_entry(const std::string& feature) {
   return features.at(feature);
 }
 
-// Fills `c` from `j`, leaving fields that `j` does not mention untouched.
+// Fills `c` from `j`, leaving fields that `j` does not mention untouched. Every value is
+// checked for its type and for fitting its field; ModelConfig::check() judges the ranges.
 void apply_json(const json& j, ModelConfig& c) {
-  read_field(j, "name", c.name);
+  refuse_unknown_keys(j, kConfigKeys, "model configuration");
+  read_string(j, "name", c.name);
   if (j.contains("feature")) {
-    read_field(j, "feature", c.feature);
-    const json& f = feature_entry(c.feature);
+    read_string(j, "feature", c.feature);
+    const json& f = feature_entry(c.feature);  // the registry's own data: trusted
     c.geometry = parse_enum(kGeometries, f.at("geometry").get<std::string>(), "geometry");
     c.descriptor_input = parse_enum(kDescriptorInputs, f.at("descriptor_input").get<std::string>(),
                                     "descriptor_input");
@@ -116,33 +238,23 @@ void apply_json(const json& j, ModelConfig& c) {
     c.descriptor_dim = f.at("descriptor_dim").get<int>();
     c.match = parse_match(f.at("match"));
   }
-  read_field(j, "keypoint_dim", c.keypoint_dim);
-  read_field(j, "keypoint_encoder", c.keypoint_encoder);
-  read_field(j, "descriptor_dim", c.descriptor_dim);
-  read_field(j, "descriptor_encoder", c.descriptor_encoder);
-  read_field(j, "attentional_layers", c.attentional_layers);
-  read_field(j, "num_heads", c.num_heads);
-  read_field(j, "l2_normalization", c.l2_normalization);
-  read_field(j, "output_dim", c.output_dim);
-  read_field(j, "binary", c.binary);
-  read_field(j, "layer_norm_eps", c.layer_norm_eps);
-  read_field(j, "opencv_size_divisor", c.opencv_size_divisor);
-  if (j.contains("attention")) {
-    c.attention = parse_enum(kAttentions, j.at("attention").get<std::string>(), "attention");
-  }
-  if (j.contains("last_activation")) {
-    c.last_activation =
-        parse_enum(kActivations, j.at("last_activation").get<std::string>(), "last_activation");
-  }
-  if (j.contains("geometry")) {
-    c.geometry = parse_enum(kGeometries, j.at("geometry").get<std::string>(), "geometry");
-  }
-  if (j.contains("descriptor_input")) {
-    c.descriptor_input = parse_enum(kDescriptorInputs, j.at("descriptor_input").get<std::string>(),
-                                    "descriptor_input");
-  }
+  read_int(j, "keypoint_dim", c.keypoint_dim);
+  read_int_list(j, "keypoint_encoder", c.keypoint_encoder);
+  read_int(j, "descriptor_dim", c.descriptor_dim);
+  read_int_list(j, "descriptor_encoder", c.descriptor_encoder);
+  read_int(j, "attentional_layers", c.attentional_layers);
+  read_int(j, "num_heads", c.num_heads);
+  read_bool(j, "l2_normalization", c.l2_normalization);
+  read_int(j, "output_dim", c.output_dim);
+  read_bool(j, "binary", c.binary);
+  read_float(j, "layer_norm_eps", c.layer_norm_eps);
+  read_float(j, "opencv_size_divisor", c.opencv_size_divisor);
+  read_enum(j, "attention", kAttentions, c.attention);
+  read_enum(j, "last_activation", kActivations, c.last_activation);
+  read_enum(j, "geometry", kGeometries, c.geometry);
+  read_enum(j, "descriptor_input", kDescriptorInputs, c.descriptor_input);
   if (j.contains("match")) c.match = parse_match(j.at("match"));
-  read_field(j, "reduced_precision", c.reduced_precision);
+  read_string_list(j, "reduced_precision", c.reduced_precision);
 }
 
 void require(bool ok, const std::string& name, const std::string& message) {
@@ -153,21 +265,39 @@ void require(bool ok, const std::string& name, const std::string& message) {
 
 void ModelConfig::check() const {
   const std::string& n = name.empty() ? std::string("(unnamed)") : name;
-  require(keypoint_dim > 0, n, "keypoint_dim must be positive");
-  require(descriptor_dim > 0, n, "descriptor_dim must be positive");
-  require(output_dim > 0, n, "output_dim must be positive");
-  require(attentional_layers >= 0, n, "attentional_layers must be >= 0");
-  for (int w : keypoint_encoder) require(w > 0, n, "keypoint_encoder widths must be positive");
-  for (int w : descriptor_encoder) require(w > 0, n, "descriptor_encoder widths must be positive");
+  // Sane upper bounds: far above any published model, far below sizes whose weights or
+  // activations could not be allocated (a typo of 99999 must not try to).
+  constexpr int kMaxWidth = 65536;
+  constexpr int kMaxLayers = 64;
+  const auto in_range = [&](int value, int low, int high, const char* key) {
+    require(value >= low && value <= high, n,
+            std::string(key) + " must be between " + std::to_string(low) + " and " +
+                std::to_string(high) + ", got " + std::to_string(value));
+  };
+  in_range(keypoint_dim, 1, kMaxWidth, "keypoint_dim");
+  in_range(descriptor_dim, 1, kMaxWidth, "descriptor_dim");
+  in_range(output_dim, 1, kMaxWidth, "output_dim");
+  in_range(attentional_layers, 0, kMaxLayers, "attentional_layers");
+  for (const auto* list : {&keypoint_encoder, &descriptor_encoder}) {
+    const char* key = list == &keypoint_encoder ? "keypoint_encoder" : "descriptor_encoder";
+    require(list->size() <= static_cast<std::size_t>(kMaxLayers), n,
+            std::string(key) + " has " + std::to_string(list->size()) + " layers (at most " +
+                std::to_string(kMaxLayers) + ")");
+    for (int w : *list) in_range(w, 1, kMaxWidth, key);
+  }
   require(!binary || output_dim % 8 == 0, n, "binary output_dim must be a multiple of 8");
-  require(attention != Attention::kMultiHead || (num_heads > 0 && descriptor_dim % num_heads == 0),
-          n, "num_heads must divide descriptor_dim");
-  require(layer_norm_eps > 0.0F, n, "layer_norm_eps must be positive");
+  in_range(num_heads, 1, descriptor_dim, "num_heads");
+  require(attention != Attention::kMultiHead || descriptor_dim % num_heads == 0, n,
+          "num_heads must divide descriptor_dim");
+  require(std::isfinite(layer_norm_eps) && layer_norm_eps > 0.0F, n,
+          "layer_norm_eps must be a finite positive number");
   const int geometry_width = geometry == GeometryInput::kXYScore ? 3 : 4;
   require(keypoint_dim == geometry_width, n,
           "keypoint_dim " + std::to_string(keypoint_dim) + " does not match the geometry recipe (" +
               std::to_string(geometry_width) + " columns)");
-  require(opencv_size_divisor > 0.0F, n, "opencv_size_divisor must be positive");
+  require(std::isfinite(opencv_size_divisor) && opencv_size_divisor > 0.0F, n,
+          "opencv_size_divisor must be a finite positive number");
+  check_match(match, "configuration '" + n + "': ");
   for (const std::string& p : reduced_precision)
     require(p == "bf16" || p == "int8", n, "reduced_precision holds bf16 or int8, not '" + p + "'");
 }
@@ -202,7 +332,7 @@ nlohmann::json ModelConfig::to_json() const {
 ModelConfig ModelConfig::from_json(const nlohmann::json& j) {
   if (!j.is_object()) throw Error("a model configuration must be a JSON object");
   ModelConfig c;
-  if (j.contains("base")) c = registry_model(j.at("base").get<std::string>());
+  if (j.contains("base")) c = registry_model(json_string(j, "base"));
   apply_json(j, c);
   c.check();
   return c;
@@ -241,6 +371,11 @@ MatchDefaults registry_feature_match(const std::string& feature) {
 
 ModelConfig resolve_config(const std::string& name_or_json_path) {
   if (is_registry_model(name_or_json_path)) return registry_model(name_or_json_path);
+  std::error_code ec;
+  // A folder opens as a stream on Linux and would be reported as invalid JSON.
+  if (std::filesystem::is_directory(name_or_json_path, ec)) {
+    throw Error("configuration '" + name_or_json_path + "' is a folder, not a file");
+  }
   std::ifstream in(name_or_json_path);
   if (!in) return registry_model(name_or_json_path);  // reports the unknown name
   json j;
@@ -249,7 +384,11 @@ ModelConfig resolve_config(const std::string& name_or_json_path) {
   } catch (const json::exception& e) {
     throw Error("configuration file '" + name_or_json_path + "' is not valid JSON: " + e.what());
   }
-  return ModelConfig::from_json(j);
+  try {
+    return ModelConfig::from_json(j);
+  } catch (const Error& e) {
+    throw Error("configuration file '" + name_or_json_path + "': " + e.what());
+  }
 }
 
 }  // namespace featurebooster

@@ -92,6 +92,17 @@ RowMatrixXf sift_from_uint8(const RowMatrixXu8& descriptors) {
   return d;
 }
 
+RowMatrixXf l2_sift_from_rootsift_uint8(const RowMatrixXu8& descriptors) {
+  RowMatrixXf d = (descriptors.cast<float>() / 512.0F).array().square().matrix();
+  l2_normalize_rows(d);
+  return d;
+}
+
+RowMatrixXf sift_input_from_uint8(DescriptorInput recipe, const RowMatrixXu8& descriptors) {
+  return recipe == DescriptorInput::kL2FromRootSiftBytes ? l2_sift_from_rootsift_uint8(descriptors)
+                                                         : sift_from_uint8(descriptors);
+}
+
 RowMatrixXf rootsift_from_uint8(const RowMatrixXu8& descriptors) {
   RowMatrixXf d = descriptors.cast<float>();
   for (Eigen::Index i = 0; i < d.rows(); ++i) {

@@ -1,3 +1,4 @@
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
@@ -20,16 +21,44 @@ bool has_extension(const std::string& path, const std::string& ext) {
 }
 
 // A .pth carries no configuration: take it from `config`, or from a registry file name.
+// The authors' SIFT checkpoints (.pth) were trained on L2 SIFT; a COLMAP database holds
+// RootSIFT bytes. Given a registry configuration, they get L2 SIFT back as their input; a JSON
+// configuration says its own recipe.
+ModelConfig with_authors_recipe(const std::string& path, ModelConfig c) {
+  if (has_extension(path, ".pth") && c.feature == "sift" &&
+      c.descriptor_input == DescriptorInput::kL2Normalized) {
+    c.descriptor_input = DescriptorInput::kL2FromRootSiftBytes;
+  }
+  return c;
+}
+
 ModelConfig config_for_file(const std::string& path, const std::string& config) {
-  if (!config.empty()) return resolve_config(config);
+  if (!config.empty()) {
+    return is_registry_model(config) ? with_authors_recipe(path, registry_model(config))
+                                     : resolve_config(config);
+  }
   const std::string stem = fs::path(path).stem().string();
-  if (is_registry_model(stem)) return registry_model(stem);
+  if (is_registry_model(stem)) return with_authors_recipe(path, registry_model(stem));
   throw Error("cannot tell the configuration of '" + path +
               "': name the file after a published model (e.g. SIFT+Boost-F.pth) or pass "
               "--model_config NAME_OR_JSON");
 }
 
-LoadedModel load_weights_file(const std::string& path, const std::string& config) {
+// A NaN or infinite weight makes every output NaN, which would be written out as descriptors
+// without a word: refuse it here, naming the tensor, the one place every loader passes.
+void check_finite_weights(const TensorMap& tensors, const std::string& path) {
+  for (const auto& [name, t] : tensors) {
+    const auto bad =
+        std::find_if(t.data.begin(), t.data.end(), [](float v) { return !std::isfinite(v); });
+    if (bad != t.data.end()) {
+      throw Error(path + ": tensor '" + name + "' holds " +
+                  (std::isnan(*bad) ? "NaN" : "infinite") + " values (first at element " +
+                  std::to_string(bad - t.data.begin()) + "); the weights are corrupt");
+    }
+  }
+}
+
+LoadedModel load_tensors_and_config(const std::string& path, const std::string& config) {
   LoadedModel m;
   m.weights_path = path;
   if (has_extension(path, ".pth") || has_extension(path, ".pt")) {
@@ -50,8 +79,16 @@ LoadedModel load_weights_file(const std::string& path, const std::string& config
       m.config = ModelConfig::from_json(nlohmann::json::parse(it->second));
     } catch (const nlohmann::json::exception& e) {
       throw Error(path + ": metadata '" + kConfigKey + "' is not valid JSON: " + e.what());
+    } catch (const Error& e) {
+      throw Error(path + ": metadata '" + kConfigKey + "': " + e.what());
     }
   }
+  return m;
+}
+
+LoadedModel load_weights_file(const std::string& path, const std::string& config) {
+  LoadedModel m = load_tensors_and_config(path, config);
+  check_finite_weights(m.tensors, path);
   return m;
 }
 
@@ -62,6 +99,9 @@ LoadedModel load_json_model(const std::string& path) {
   const nlohmann::json j = nlohmann::json::parse(in);
   if (!j.contains("weights")) {
     throw Error("configuration '" + path + "' names no weights: add \"weights\": \"FILE\"");
+  }
+  if (!j.at("weights").is_string()) {
+    throw Error("configuration '" + path + "': \"weights\" must be a file name (a string)");
   }
   fs::path weights = j.at("weights").get<std::string>();
   if (weights.is_relative()) weights = fs::path(path).parent_path() / weights;
@@ -102,6 +142,12 @@ std::vector<std::string> model_search_path() {
 }
 
 LoadedModel load_model(const std::string& model, const std::string& config) {
+  std::error_code ec;
+  const fs::file_status status = fs::status(model, ec);
+  if (fs::is_directory(status)) throw Error("model '" + model + "' is a folder, not a file");
+  if (fs::exists(status) && !fs::is_regular_file(status)) {
+    throw Error("model '" + model + "' is not a regular file");
+  }
   if (detail::file_exists(model)) {
     return has_extension(model, ".json") ? load_json_model(model)
                                          : load_weights_file(model, config);

@@ -2,14 +2,20 @@
 
 #include <cstddef>
 #include <functional>
+#include <string>
 #include <thread>
+
+#include "featurebooster/error.hpp"
 
 namespace featurebooster::detail {
 
+// 0 means one thread per core; more threads than cores only slow a run down (and a typo such
+// as 100000 would start thousands), so requests are capped at the core count.
 inline int resolve_threads(int requested) {
-  if (requested > 0) return requested;
   const unsigned hw = std::thread::hardware_concurrency();
-  return hw > 0 ? static_cast<int>(hw) : 1;
+  const int cores = hw > 0 ? static_cast<int>(hw) : 1;
+  if (requested < 0) throw Error("thread count " + std::to_string(requested) + " is negative");
+  return requested > 0 && requested < cores ? requested : cores;
 }
 
 // Runs f(0) ... f(n - 1) on up to `threads` threads: the caller and helpers from one

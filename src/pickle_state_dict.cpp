@@ -50,6 +50,10 @@ constexpr const char* kFloatStorage = "torch.FloatStorage";
 constexpr std::size_t kMaxStack = 1U << 20;
 constexpr std::size_t kMaxMemo = 1U << 22;
 constexpr int kMaxRank = 8;
+// The memory the values built may hold. A state_dict's pickle builds a few kilobytes per
+// tensor (the authors' SIFT+Boost-F: 13 KB of pickle); a crafted one could build hundreds of
+// bytes per pickle byte, and a deflated data.pkl may be a thousand times its file.
+constexpr std::size_t kMaxMemory = std::size_t{64} << 20;
 
 class Machine {
  public:
@@ -76,6 +80,14 @@ class Machine {
   }
 
  private:
+  void charge(std::size_t bytes) {
+    memory_ += bytes;
+    if (memory_ > kMaxMemory) {
+      fail("pickle builds more than " + std::to_string(kMaxMemory >> 20) +
+           " MiB of values; a state_dict of tensors needs far less");
+    }
+  }
+
   [[noreturn]] void fail(const std::string& what) const {
     throw Error(label_ + ": " + what + " (pickle byte offset " + std::to_string(op_offset_) + ")");
   }
@@ -128,6 +140,7 @@ class Machine {
     return items;
   }
   void push_tuple(std::vector<ValuePtr> items) {
+    charge(items.size() * sizeof(ValuePtr));
     auto t = make(Value::Kind::kTuple);
     t->items = std::move(items);
     stack_.push_back(t);
@@ -138,6 +151,7 @@ class Machine {
     stack_.push_back(i);
   }
   void push_string(std::string s) {
+    charge(s.size());
     auto v = make(Value::Kind::kString);
     v->text = std::move(s);
     stack_.push_back(v);
@@ -159,6 +173,7 @@ class Machine {
   }
   void memo_put(std::uint64_t key) {
     if (key > kMaxMemo) fail("memo index too large");
+    charge(64);  // an unordered_map node, roughly
     memo_[key] = top();
   }
   void memo_get(std::uint64_t key) {
@@ -169,6 +184,7 @@ class Machine {
   void set_items(ValuePtr& dict, std::vector<ValuePtr>& kv) {
     if (dict->kind != Value::Kind::kDict) fail("SETITEM on something that is not a dict");
     if (kv.size() % 2 != 0) fail("SETITEMS with an odd number of values");
+    charge(kv.size() * sizeof(ValuePtr));
     for (auto& v : kv) dict->items.push_back(v);
   }
 
@@ -184,8 +200,10 @@ class Machine {
   std::vector<std::size_t> marks_;
   std::unordered_map<std::uint64_t, ValuePtr> memo_;
   std::vector<ValuePtr> containers_;
+  std::size_t memory_ = 0;  // bytes the values built so far hold, roughly
 
   ValuePtr make(Value::Kind kind) {
+    charge(sizeof(Value) + 2 * sizeof(ValuePtr));  // the value, its control block, a reference
     ValuePtr v = make_value(kind);
     if (kind == Value::Kind::kTuple || kind == Value::Kind::kList || kind == Value::Kind::kDict) {
       containers_.push_back(v);
@@ -249,12 +267,14 @@ void Machine::step(unsigned char op) {
     case 'a': {
       auto v = pop();
       if (top()->kind != Value::Kind::kList) fail("APPEND to a non-list");
+      charge(sizeof(ValuePtr));
       top()->items.push_back(v);
       break;
     }
     case 'e': {
       auto items = pop_to_mark();
       if (top()->kind != Value::Kind::kList) fail("APPENDS to a non-list");
+      charge(items.size() * sizeof(ValuePtr));
       for (auto& v : items) top()->items.push_back(v);
       break;
     }
@@ -380,10 +400,12 @@ void Machine::reduce() {
   } else if (callable->text == kRebuildTensor) {
     if (a.size() < 4 || a[0]->kind != Value::Kind::kStorage) fail("malformed _rebuild_tensor_v2");
     auto t = make(Value::Kind::kTensor);
+    charge(a[0]->tensor.storage_key.size() + a[0]->tensor.storage_type.size());
     t->tensor = a[0]->tensor;
     t->tensor.offset = as_int(a[1], "tensor offset", label_);
     t->tensor.shape = as_int_tuple(a[2], "tensor shape", label_);
     t->tensor.stride = as_int_tuple(a[3], "tensor stride", label_);
+    charge((t->tensor.shape.size() + t->tensor.stride.size()) * sizeof(std::int64_t));
     if (t->tensor.shape.size() != t->tensor.stride.size())
       fail("tensor shape and stride differ in rank");
     stack_.push_back(t);
@@ -407,6 +429,7 @@ void Machine::persistent_load() {
     fail("storage type " + pid->items[1]->text + " is not supported");
   auto s = make(Value::Kind::kStorage);
   s->tensor.storage_type = "FloatStorage";
+  charge(pid->items[2]->text.size());
   s->tensor.storage_key = pid->items[2]->text;
   s->tensor.storage_numel = as_int(pid->items[4], "storage size", label_);
   stack_.push_back(s);

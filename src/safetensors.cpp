@@ -52,6 +52,15 @@ SafetensorsFile read_safetensors(const std::string& path) {
   const std::uint64_t data_len = bytes.size() - data_start;
 
   SafetensorsFile file;
+  // Tensors are checked first and copied only then: entries whose data overlap could
+  // otherwise make a small file expand into many copies of itself.
+  struct Pending {
+    std::string name;
+    std::vector<std::int64_t> shape;
+    std::uint64_t begin = 0;
+    std::uint64_t end = 0;
+  };
+  std::vector<Pending> pending;
   for (const auto& [name, info] : header.items()) {
     if (name == "__metadata__") {
       if (!info.is_object()) throw Error(path + ": __metadata__ is not an object");
@@ -73,7 +82,8 @@ SafetensorsFile read_safetensors(const std::string& path) {
           throw Error(where + ": '" + key + "' must be a list of non-negative integers");
         }
       }
-      Tensor t;
+      Pending t;
+      t.name = name;
       t.shape = info.at("shape").get<std::vector<std::int64_t>>();
       const auto offsets = info.at("data_offsets").get<std::vector<std::uint64_t>>();
       if (offsets.size() != 2 || offsets[0] > offsets[1] || offsets[1] > data_len) {
@@ -85,15 +95,35 @@ SafetensorsFile read_safetensors(const std::string& path) {
         throw Error(where + " holds " + std::to_string(offsets[1] - offsets[0]) +
                     " bytes, its shape needs " + std::to_string(numel * 4));
       }
-      t.data.resize(static_cast<std::size_t>(numel));
-      if (numel > 0) {
-        std::memcpy(t.data.data(), bytes.data() + data_start + offsets[0],
-                    static_cast<std::size_t>(numel) * 4);
-      }
-      file.tensors.emplace(name, std::move(t));
+      t.begin = offsets[0];
+      t.end = offsets[1];
+      pending.push_back(std::move(t));
     } catch (const json::exception& e) {
       throw Error(where + " has a malformed header entry: " + e.what());
     }
+  }
+  // The format gives every tensor its own bytes; the sum of all is then at most the file.
+  std::vector<const Pending*> by_offset;
+  for (const auto& t : pending) {
+    if (t.end > t.begin) by_offset.push_back(&t);  // empty tensors own no bytes
+  }
+  std::sort(by_offset.begin(), by_offset.end(),
+            [](const Pending* x, const Pending* y) { return x->begin < y->begin; });
+  const Pending* furthest = nullptr;  // of those before, the one reaching furthest
+  for (const Pending* t : by_offset) {
+    if (furthest != nullptr && t->begin < furthest->end) {
+      throw Error(path + ": tensors '" + furthest->name + "' and '" + t->name +
+                  "' share data bytes (corrupt or crafted file)");
+    }
+    if (furthest == nullptr || t->end > furthest->end) furthest = t;
+  }
+  for (auto& p : pending) {
+    Tensor t;
+    t.shape = std::move(p.shape);
+    t.data.resize(static_cast<std::size_t>((p.end - p.begin) / 4));
+    if (p.end > p.begin)
+      std::memcpy(t.data.data(), bytes.data() + data_start + p.begin, p.end - p.begin);
+    file.tensors.emplace(p.name, std::move(t));
   }
   return file;
 }

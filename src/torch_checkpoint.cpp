@@ -74,6 +74,12 @@ TensorMap read_torch_checkpoint(const std::string& path) {
 
   std::map<std::string, std::vector<float>> storages;
   TensorMap out;
+  // Each tensor copies its view out of a storage, so many views of one large storage would
+  // let a small file allocate many times its size. Views may share a storage (tied weights,
+  // slices); together they may hold twice the stored elements, plus 4 MiB for small files.
+  constexpr std::size_t kSlackElements = std::size_t{1} << 20;
+  std::size_t storage_elements = 0;
+  std::size_t tensor_elements = 0;
   for (const auto& p : tensors) {
     auto it = storages.find(p.storage_key);
     if (it == storages.end()) {
@@ -85,11 +91,19 @@ TensorMap read_torch_checkpoint(const std::string& path) {
       }
       std::vector<float> values(raw.size() / 4);
       std::memcpy(values.data(), raw.data(), raw.size());  // little-endian hosts only
+      storage_elements += values.size();
       it = storages.emplace(p.storage_key, std::move(values)).first;
     }
-    if (!out.emplace(p.name, gather(p, it->second, path)).second) {
-      throw Error(path + ": tensor '" + p.name + "' appears twice");
+    if (out.count(p.name) != 0) throw Error(path + ": tensor '" + p.name + "' appears twice");
+    Tensor t = gather(p, it->second, path);
+    tensor_elements += t.data.size();
+    if (tensor_elements > 2 * storage_elements + kSlackElements) {
+      throw Error(path + ": at tensor '" + p.name + "', the tensors hold " +
+                  std::to_string(tensor_elements) + " elements, far more than the " +
+                  std::to_string(storage_elements) +
+                  " the checkpoint stores (many views of one storage: corrupt or crafted)");
     }
+    out.emplace(p.name, std::move(t));
   }
   return out;
 }

@@ -106,6 +106,21 @@ void ZipArchive::parse_central_directory() {
     entries_.push_back(std::move(e));
     offset += 46 + name_len + extra_len + comment_len;
   }
+  // Every entry owns its bytes (a local header, then its data). Entries pointing at the same
+  // bytes would let a small file inflate into many large entries (an overlapping zip bomb).
+  std::vector<const Entry*> by_offset;
+  for (const auto& e : entries_) by_offset.push_back(&e);
+  std::sort(by_offset.begin(), by_offset.end(), [](const Entry* a, const Entry* b) {
+    return a->local_header_offset < b->local_header_offset;
+  });
+  for (std::size_t i = 1; i < by_offset.size(); ++i) {
+    const Entry& before = *by_offset[i - 1];
+    if (by_offset[i]->local_header_offset <
+        before.local_header_offset + 30 + before.compressed_size) {
+      throw Error(label_ + ": zip entries '" + before.name + "' and '" + by_offset[i]->name +
+                  "' overlap (corrupt archive or zip bomb)");
+    }
+  }
 }
 
 std::vector<std::string> ZipArchive::names() const {

@@ -26,6 +26,7 @@ set(FEATUREBOOSTER_TESTS
   test_network
   test_parallel
   test_plots
+  test_sfm_evaluation
   test_weights)
 foreach(name IN LISTS FEATUREBOOSTER_TESTS)
   add_executable(${name} ${name}.cpp)
@@ -41,6 +42,15 @@ add_executable(test_fuzz_loaders test_fuzz_loaders.cpp)
 target_link_libraries(test_fuzz_loaders PRIVATE featurebooster_test_support GTest::gtest_main
                       featurebooster_warnings)
 gtest_discover_tests(test_fuzz_loaders DISCOVERY_TIMEOUT 60 PROPERTIES LABELS fuzz)
+
+# What must never be lost or written where it should not be (docs/reliability.md): hostile names,
+# concurrent processes on one database, failure order, featureless images, hostile weights and
+# configurations. The concurrent cases run real colmap_boost processes.
+add_executable(test_reliability test_reliability_database.cpp test_reliability_inputs.cpp)
+target_link_libraries(test_reliability PRIVATE featurebooster_test_support GTest::gtest_main
+                      SQLite::SQLite3 featurebooster_warnings)
+add_dependencies(test_reliability colmap_boost)
+gtest_discover_tests(test_reliability DISCOVERY_TIMEOUT 60 PROPERTIES LABELS reliability)
 
 # find_package(featurebooster) from another CMake project, against an installed copy.
 add_test(NAME PackageConfig.FindPackageFromAnotherProject

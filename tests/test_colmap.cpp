@@ -51,7 +51,8 @@ void expect_boosted_like_direct_call(const std::string& db_path,
     SCOPED_TRACE(im.name);
     const fb::RowMatrixXf g =
         fb::geometry_from_colmap(db.keypoints(im.image_id), im.width, im.height);
-    const fb::RowMatrixXf d = fb::sift_from_uint8(as_u8(original.at(im.image_id)));
+    const fb::RowMatrixXf d = fb::sift_input_from_uint8(booster.config().descriptor_input,
+                                                        as_u8(original.at(im.image_id)));
     const fb::DescriptorBlob got = db.descriptors(im.image_id);
     if (booster.config().binary) {
       const fb::RowMatrixXu8 want = booster.boost_binary(g, d);

@@ -178,7 +178,12 @@ class Fuzzer {
         fail(what, "boost", "", "output has the wrong size");
       }
     } catch (const fb::Error& e) {
-      if (booster_loaded) fail(what, "boost after a successful load", "Error", e.what());
+      // Finite weights that overflow are refused by the boost's output check: a rejection.
+      const bool overflow =
+          std::string(e.what()).find("produced NaN or infinite") != std::string::npos;
+      if (booster_loaded && !overflow)
+        fail(what, "boost after a successful load", "Error", e.what());
+      if (overflow) booster_loaded = false;
     } catch (const std::exception& e) {
       fail(what, "Booster::load", typeid(e).name(), e.what());
     } catch (...) {

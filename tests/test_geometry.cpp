@@ -1,6 +1,6 @@
 // The published input recipes on constructed cases with known answers.
 #include <cmath>
-#include <opencv2/core/types.hpp>
+#include <opencv2/core.hpp>
 
 #include "featurebooster/featurebooster.hpp"
 #include "test_support.hpp"
@@ -131,4 +131,65 @@ TEST(FeatureFiles, EthLayoutRoundTripAndTruncation) {
             }())
                 .cols(),
             128);
+}
+
+// `colmap feature_extractor` stores u = round(512 sqrt(L1-normalised SIFT)); the authors'
+// checkpoints want L2 SIFT, which (u / 512)^2, L2-normalised, gives back up to rounding.
+TEST(Geometry, L2SiftIsRecoveredFromColmapRootSiftBytes) {
+  const fb::RowMatrixXf sift = fbtest::uniform_matrix(20, 128, 5).array().abs().square().matrix();
+  fb::RowMatrixXu8 bytes(sift.rows(), sift.cols());
+  for (Eigen::Index i = 0; i < sift.rows(); ++i) {
+    const float l1 = sift.row(i).sum();
+    for (Eigen::Index j = 0; j < sift.cols(); ++j) {
+      bytes(i, j) = static_cast<unsigned char>(std::lround(512.0F * std::sqrt(sift(i, j) / l1)));
+    }
+  }
+  const fb::RowMatrixXf recovered = fb::l2_sift_from_rootsift_uint8(bytes);
+  for (Eigen::Index i = 0; i < sift.rows(); ++i) {
+    const Eigen::RowVectorXf want = sift.row(i).normalized();
+    EXPECT_GT(recovered.row(i).dot(want), 0.999F) << i;  // rounding to bytes only
+    EXPECT_NEAR(recovered.row(i).norm(), 1.0F, 1e-5F);
+    // Taking the bytes as SIFT (our models' recipe) is a different, flatter vector.
+    EXPECT_LT(fb::sift_from_uint8(bytes).row(i).dot(want), 0.99F) << i;
+  }
+  EXPECT_TRUE(fb::sift_input_from_uint8(fb::DescriptorInput::kL2FromRootSiftBytes, bytes)
+                  .isApprox(recovered));
+  EXPECT_TRUE(fb::sift_input_from_uint8(fb::DescriptorInput::kL2Normalized, bytes)
+                  .isApprox(fb::sift_from_uint8(bytes)));
+}
+
+// The authors' SIFT checkpoints (.pth named after a registry model) get that recipe; our own
+// weights and JSON configurations keep theirs.
+TEST(Geometry, AuthorsSiftCheckpointsTakeL2SiftBack) {
+  const std::string dir = fbtest::temp_dir("authors_recipe");
+  const fb::ModelConfig c = fb::registry_model("SIFT+Boost-F");
+  const std::string pth = dir + "/SIFT+Boost-F.pth";
+  fbtest::write_bytes(pth, fbtest::make_torch_checkpoint(fb::random_weights(c, 3)));
+  const fb::LoadedModel authors = fb::load_model(pth);
+  EXPECT_EQ(authors.config.descriptor_input, fb::DescriptorInput::kL2FromRootSiftBytes);
+  EXPECT_EQ(fb::load_model(pth, "SIFT+Boost-F").config.descriptor_input,
+            fb::DescriptorInput::kL2FromRootSiftBytes);
+  const std::string json = dir + "/mine.json";
+  fbtest::write_bytes(json, R"({"base": "SIFT+Boost-F"})");
+  EXPECT_EQ(fb::load_model(pth, json).config.descriptor_input, fb::DescriptorInput::kL2Normalized);
+  EXPECT_EQ(fb::registry_model("SIFT+Boost-F").descriptor_input,
+            fb::DescriptorInput::kL2Normalized);
+  // Converted to safetensors, the recipe travels in the metadata.
+  const std::string st = dir + "/converted.safetensors";
+  fb::save_model(st, authors.config, authors.tensors);
+  EXPECT_EQ(fb::load_model(st).config.descriptor_input, fb::DescriptorInput::kL2FromRootSiftBytes);
+  // OpenCV's CV_8U path applies it too.
+  const fb::Booster booster = fb::Booster::load(st);
+  fb::RowMatrixXu8 u(3, 128);
+  for (Eigen::Index i = 0; i < u.size(); ++i) u.data()[i] = static_cast<unsigned char>(i % 97);
+  cv::Mat bytes(3, 128, CV_8U, u.data());
+  const std::vector<cv::KeyPoint> keypoints = {
+      {10.0F, 20.0F, 4.0F, 30.0F}, {40.0F, 25.0F, 6.0F, 90.0F}, {30.0F, 50.0F, 3.0F, 0.0F}};
+  const cv::Mat got = booster.boost(keypoints, bytes, cv::Size(64, 64));
+  const fb::RowMatrixXf want =
+      booster.boost(fb::geometry_from_opencv(keypoints, c.opencv_size_divisor, 64, 64),
+                    fb::l2_sift_from_rootsift_uint8(u));
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < c.output_dim; ++j) EXPECT_EQ(got.at<float>(i, j), want(i, j));
+  }
 }

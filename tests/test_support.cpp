@@ -4,12 +4,15 @@
 #include <zlib.h>
 
 #include <array>
+#include <climits>
+#include <cstdint>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <random>
 #include <regex>
+#include <typeinfo>
 
 #include "featurebooster/error.hpp"
 #include "file_io.hpp"
@@ -117,49 +120,92 @@ NpyArray read_npz_array(const std::string& npz_path, const std::string& name) {
   return parse_npy(zip.read(name + ".npy"), npz_path + ":" + name);
 }
 
-namespace {
+std::string error_of(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return e.what();
+  } catch (const std::exception& e) {
+    ADD_FAILURE() << "expected featurebooster::Error, got " << typeid(e).name() << ": " << e.what();
+    return "<non-Error exception>";
+  }
+  ADD_FAILURE() << "expected featurebooster::Error, nothing was thrown";
+  return "<no exception>";
+}
+
+::testing::AssertionResult contains(const std::string& text, const std::string& needle) {
+  if (text.find(needle) != std::string::npos) return ::testing::AssertionSuccess();
+  return ::testing::AssertionFailure() << "'" << text << "' does not contain '" << needle << "'";
+}
 
 void put_le(std::string& s, std::uint64_t v, int width) {
   for (int i = 0; i < width; ++i) s += static_cast<char>((v >> (8 * i)) & 0xFF);
 }
 
-std::uint32_t crc_of(const std::string& data) {
-  return static_cast<std::uint32_t>(
-      crc32(0L, reinterpret_cast<const Bytef*>(data.data()), static_cast<uInt>(data.size())));
+namespace {
+
+std::string deflate_raw(const std::string& data) {
+  z_stream zs{};
+  EXPECT_EQ(deflateInit2(&zs, 9, Z_DEFLATED, -MAX_WBITS, 9, Z_DEFAULT_STRATEGY), Z_OK);
+  std::string out(deflateBound(&zs, static_cast<uLong>(data.size())), '\0');
+  zs.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(data.data()));
+  zs.avail_in = static_cast<uInt>(data.size());
+  zs.next_out = reinterpret_cast<Bytef*>(out.data());
+  zs.avail_out = static_cast<uInt>(out.size());
+  EXPECT_EQ(deflate(&zs, Z_FINISH), Z_STREAM_END);
+  out.resize(zs.total_out);
+  deflateEnd(&zs);
+  return out;
 }
 
 }  // namespace
 
-std::string make_zip(const std::vector<std::pair<std::string, std::string>>& entries) {
+std::string make_zip(const std::vector<ZipEntry>& entries) {
+  struct Written {
+    std::uint64_t offset = 0;
+    std::string common;  // the fields local and central headers share, name length excluded
+  };
+  std::vector<Written> written;
   std::string out;
   std::string central;
-  for (const auto& [name, data] : entries) {
-    const auto offset = out.size();
-    const std::uint32_t crc = crc_of(data);
-    std::string common;
-    put_le(common, 0, 2);  // flags
-    put_le(common, 0, 2);  // stored
-    put_le(common, 0, 4);  // time, date
-    put_le(common, crc, 4);
-    put_le(common, data.size(), 4);
-    put_le(common, data.size(), 4);
-    put_le(common, name.size(), 2);
-    put_le(common, 0, 2);  // extra
-    put_le(out, 0x04034b50, 4);
-    put_le(out, 20, 2);
-    out += common + name + data;
+  for (const ZipEntry& e : entries) {
+    Written w;
+    if (e.alias_of >= 0) {
+      w = written.at(static_cast<std::size_t>(e.alias_of));
+    } else {
+      const std::string stored = e.deflate ? deflate_raw(e.data) : e.data;
+      w.offset = out.size();
+      put_le(w.common, 0, 2);                  // flags
+      put_le(w.common, e.deflate ? 8 : 0, 2);  // method
+      put_le(w.common, 0, 4);                  // time, date
+      put_le(w.common,
+             crc32(0L, reinterpret_cast<const Bytef*>(e.data.data()),
+                   static_cast<uInt>(e.data.size())),
+             4);
+      put_le(w.common, stored.size(), 4);
+      put_le(w.common, e.data.size(), 4);
+      put_le(out, 0x04034b50, 4);
+      put_le(out, 20, 2);
+      out += w.common;
+      put_le(out, e.name.size(), 2);
+      put_le(out, 0, 2);  // extra
+      out += e.name + stored;
+    }
+    written.push_back(w);
     put_le(central, 0x02014b50, 4);
     put_le(central, 20, 2);
     put_le(central, 20, 2);
-    central += common;
+    central += w.common;
+    put_le(central, e.name.size(), 2);
+    put_le(central, 0, 2);  // extra
     put_le(central, 0, 2);  // comment
     put_le(central, 0, 2);  // disk
     put_le(central, 0, 2);  // internal attributes
     put_le(central, 0, 4);  // external attributes
-    put_le(central, offset, 4);
-    central += name;
+    put_le(central, w.offset, 4);
+    central += e.name;
   }
-  const auto cd_offset = out.size();
+  const std::uint64_t cd_offset = out.size();
   out += central;
   put_le(out, 0x06054b50, 4);
   put_le(out, 0, 4);
@@ -171,52 +217,76 @@ std::string make_zip(const std::vector<std::pair<std::string, std::string>>& ent
   return out;
 }
 
-namespace {
+std::string make_zip(const std::vector<std::pair<std::string, std::string>>& entries) {
+  std::vector<ZipEntry> stored;
+  stored.reserve(entries.size());
+  for (const auto& [name, data] : entries) stored.push_back({name, data});
+  return make_zip(stored);
+}
 
-void binunicode(std::string& p, const std::string& s) {
+void pickle_unicode(std::string& p, const std::string& s) {
   p += 'X';
   put_le(p, s.size(), 4);
   p += s;
 }
 
-void binint(std::string& p, std::int64_t v) {
-  p += 'J';
-  put_le(p, static_cast<std::uint64_t>(v), 4);
+void pickle_int(std::string& p, std::int64_t v) {
+  if (v >= INT32_MIN && v <= INT32_MAX) {
+    p += 'J';
+    put_le(p, static_cast<std::uint64_t>(v), 4);
+  } else {
+    p += '\x8a';  // LONG1, 8 bytes two's complement
+    p += '\x08';
+    put_le(p, static_cast<std::uint64_t>(v), 8);
+  }
 }
 
-}  // namespace
-
-// The same shape of pickle torch.save writes for a state_dict (protocol 2).
-std::string pickle_state_dict(const featurebooster::TensorMap& tensors) {
+std::string pickle_views(const std::vector<PickleView>& views) {
   std::string p = "\x80\x02";
   p += "ccollections\nOrderedDict\n)R(";
-  int key = 0;
-  for (const auto& [name, t] : tensors) {
-    binunicode(p, name);
+  for (const PickleView& v : views) {
+    pickle_unicode(p, v.name);
     p += "ctorch._utils\n_rebuild_tensor_v2\n((";
-    binunicode(p, "storage");
+    pickle_unicode(p, "storage");
     p += "ctorch\nFloatStorage\n";
-    binunicode(p, std::to_string(key++));
-    binunicode(p, "cpu");
-    binint(p, static_cast<std::int64_t>(t.data.size()));
+    pickle_unicode(p, v.storage_key);
+    pickle_unicode(p, "cpu");
+    pickle_int(p, v.storage_numel);
     p += "tQ";
-    binint(p, 0);
+    pickle_int(p, v.offset);
     p += '(';
-    for (auto d : t.shape) binint(p, d);
+    for (auto d : v.shape) pickle_int(p, d);
     p += "t(";
-    std::int64_t stride = 1;
-    std::vector<std::int64_t> strides(t.shape.size());
-    for (std::size_t d = t.shape.size(); d-- > 0;) {
-      strides[d] = stride;
-      stride *= t.shape[d];
-    }
-    for (auto s : strides) binint(p, s);
-    p += "t\x89";                          // NEWFALSE: requires_grad
+    for (auto s : v.stride) pickle_int(p, s);
+    p += "t";
+    p += '\x89';                           // NEWFALSE: requires_grad
     p += "ccollections\nOrderedDict\n)R";  // backward hooks
     p += "tR";
   }
   p += "u}b.";
   return p;
+}
+
+// The same shape of pickle torch.save writes for a state_dict (protocol 2): each tensor a
+// whole, contiguous view of its own storage "0", "1", ...
+std::string pickle_state_dict(const featurebooster::TensorMap& tensors) {
+  std::vector<PickleView> views;
+  int key = 0;
+  for (const auto& [name, t] : tensors) {
+    PickleView v{name,
+                 std::to_string(key++),
+                 static_cast<std::int64_t>(t.data.size()),
+                 0,
+                 t.shape,
+                 std::vector<std::int64_t>(t.shape.size())};
+    std::int64_t stride = 1;
+    for (std::size_t d = t.shape.size(); d-- > 0;) {
+      v.stride[d] = stride;
+      stride *= t.shape[d];
+    }
+    views.push_back(std::move(v));
+  }
+  return pickle_views(views);
 }
 
 std::string make_torch_checkpoint(const featurebooster::TensorMap& tensors,
@@ -232,6 +302,12 @@ std::string make_torch_checkpoint(const featurebooster::TensorMap& tensors,
   }
   entries.emplace_back("archive/version", "3\n");
   return make_zip(entries);
+}
+
+std::string safetensors_bytes(const std::string& header, const std::string& data) {
+  std::string out;
+  put_le(out, header.size(), 8);
+  return out + header + data;
 }
 
 void write_bytes(const std::string& path, const std::string& bytes) {

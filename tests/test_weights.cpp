@@ -21,25 +21,11 @@ namespace {
 // ---------------------------------------------------------------------------------------------
 // Helpers
 
-// The message of the featurebooster::Error that `f` throws; a test failure when it throws
-// nothing or something else.
-std::string error_of(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const fb::Error& e) {
-    return e.what();
-  } catch (const std::exception& e) {
-    ADD_FAILURE() << "expected featurebooster::Error, got another exception: " << e.what();
-    return "<non-Error exception>";
-  }
-  ADD_FAILURE() << "expected featurebooster::Error, nothing was thrown";
-  return "<no exception>";
-}
-
-::testing::AssertionResult contains(const std::string& text, const std::string& needle) {
-  if (text.find(needle) != std::string::npos) return ::testing::AssertionSuccess();
-  return ::testing::AssertionFailure() << "'" << text << "' does not contain '" << needle << "'";
-}
+using fbtest::contains;
+using fbtest::error_of;
+using fbtest::pickle_unicode;
+using fbtest::pickle_views;
+using View = fbtest::PickleView;
 
 ::testing::AssertionResult identical(const fb::TensorMap& got, const fb::TensorMap& want) {
   if (got.size() != want.size()) {
@@ -95,64 +81,6 @@ std::string float_bytes(const std::vector<float>& v) {
   return std::string(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(float));
 }
 
-void put_le(std::string& s, std::uint64_t v, int width) {
-  for (int i = 0; i < width; ++i) s += static_cast<char>((v >> (8 * i)) & 0xFF);
-}
-
-// Pickle pieces (protocol 2), written the way torch.save writes them.
-void pickle_unicode(std::string& p, const std::string& s) {
-  p += 'X';
-  put_le(p, s.size(), 4);
-  p += s;
-}
-
-void pickle_int(std::string& p, std::int64_t v) {
-  if (v >= INT32_MIN && v <= INT32_MAX) {
-    p += 'J';
-    put_le(p, static_cast<std::uint64_t>(v), 4);
-  } else {
-    p += '\x8a';  // LONG1, 8 bytes two's complement
-    p += '\x08';
-    put_le(p, static_cast<std::uint64_t>(v), 8);
-  }
-}
-
-// A tensor as a view of a storage: what _rebuild_tensor_v2 receives.
-struct View {
-  std::string name;
-  std::string storage_key;
-  std::int64_t storage_numel = 0;
-  std::int64_t offset = 0;
-  std::vector<std::int64_t> shape;
-  std::vector<std::int64_t> stride;
-};
-
-std::string pickle_views(const std::vector<View>& views) {
-  std::string p = "\x80\x02";
-  p += "ccollections\nOrderedDict\n)R(";
-  for (const View& v : views) {
-    pickle_unicode(p, v.name);
-    p += "ctorch._utils\n_rebuild_tensor_v2\n((";
-    pickle_unicode(p, "storage");
-    p += "ctorch\nFloatStorage\n";
-    pickle_unicode(p, v.storage_key);
-    pickle_unicode(p, "cpu");
-    pickle_int(p, v.storage_numel);
-    p += "tQ";
-    pickle_int(p, v.offset);
-    p += '(';
-    for (auto d : v.shape) pickle_int(p, d);
-    p += "t(";
-    for (auto s : v.stride) pickle_int(p, s);
-    p += "t";
-    p += '\x89';  // NEWFALSE: requires_grad
-    p += "ccollections\nOrderedDict\n)R";
-    p += "tR";
-  }
-  p += "u}b.";
-  return p;
-}
-
 // A checkpoint whose pickle is `pickle` and whose storages are `storages` (key -> floats).
 std::string checkpoint_with(
     const std::string& pickle,
@@ -183,12 +111,7 @@ std::string replace_all(std::string s, const std::string& from, const std::strin
   return s;
 }
 
-// A safetensors file from a literal header text (the header length is written for it).
-std::string safetensors_bytes(const std::string& header, const std::string& data) {
-  std::string out;
-  put_le(out, header.size(), 8);
-  return out + header + data;
-}
+using fbtest::safetensors_bytes;
 
 fb::ModelConfig small_config() {
   fb::ModelConfig c = fb::registry_model("SIFT+Boost-F");
@@ -337,7 +260,10 @@ TEST(TorchCheckpoint, HandMadeCheckpointLoadsIdentically) {
   EXPECT_TRUE(identical(fb::read_torch_checkpoint(named), tensors));
 
   const fb::LoadedModel m = fb::load_model(named);
-  EXPECT_EQ(m.config.to_json(), config.to_json());
+  // The registry's configuration, with the authors' recipe: L2 SIFT from COLMAP's bytes.
+  fb::ModelConfig authors = config;
+  authors.descriptor_input = fb::DescriptorInput::kL2FromRootSiftBytes;
+  EXPECT_EQ(m.config.to_json(), authors.to_json());
   EXPECT_EQ(m.weights_path, named);
   EXPECT_TRUE(identical(m.tensors, tensors));
 
@@ -355,7 +281,7 @@ TEST(TorchCheckpoint, HandMadeCheckpointLoadsIdentically) {
   EXPECT_TRUE(contains(error_of([&] { fb::Booster::load(anonymous); }), "--model_config"));
 
   const fb::LoadedModel given = fb::load_model(anonymous, "SIFT+Boost-F");
-  EXPECT_EQ(given.config.to_json(), config.to_json());
+  EXPECT_EQ(given.config.to_json(), authors.to_json());
   EXPECT_TRUE(identical(given.tensors, tensors));
   EXPECT_TRUE(
       bitwise_equal(fb::Booster::load(anonymous, "SIFT+Boost-F").boost(in.geometry, in.descriptors),
@@ -370,7 +296,9 @@ TEST(TorchCheckpoint, FileNamePicksTheRegistryConfiguration) {
   fbtest::write_bytes(path, fbtest::make_torch_checkpoint(tensors));
   const fb::LoadedModel m = fb::load_model(path);
   EXPECT_EQ(m.config.name, "SIFT+Boost-B");
-  EXPECT_EQ(m.config.to_json(), config.to_json());
+  fb::ModelConfig authors = config;
+  authors.descriptor_input = fb::DescriptorInput::kL2FromRootSiftBytes;
+  EXPECT_EQ(m.config.to_json(), authors.to_json());
   const fb::Booster booster = fb::Booster::load(path);
   EXPECT_EQ(booster.config().output_dim, 256);
   // An explicit configuration overrides the file name: these weights do not fit SIFT+Boost-F.

@@ -2,12 +2,14 @@ add_executable(colmap_boost
   main.cpp
   bench_command.cpp
   boost_image_command.cpp
+  cli_options.cpp
   convert_command.cpp
   database_commands.cpp
   draw_matches_command.cpp
   eval_features.cpp
   eval_hpatches_command.cpp
   eval_pairs_command.cpp
+  eval_sfm_command.cpp
   export_import_commands.cpp
   match_command.cpp
   models_command.cpp

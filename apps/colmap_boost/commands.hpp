@@ -14,6 +14,7 @@ void add_export_import_commands(CLI::App& app);
 void add_pipeline_command(CLI::App& app);
 void add_eval_hpatches_command(CLI::App& app);
 void add_eval_pairs_command(CLI::App& app);
+void add_eval_sfm_command(CLI::App& app);
 void add_draw_matches_command(CLI::App& app);
 
 // Matching plus optional COLMAP verification, shared by `match` and `pipeline`.
@@ -22,5 +23,6 @@ struct MatchStepResult {
   std::int64_t num_inlier_pairs = 0;
   std::int64_t num_inlier_matches = 0;
 };
-MatchStepResult run_match_step(const featurebooster::MatchDatabaseOptions& options, bool verify,
+// With `verify`, COLMAP verifies a staging copy and the database changes only if it succeeds.
+MatchStepResult run_match_step(featurebooster::MatchDatabaseOptions options, bool verify,
                                const std::string& log_path);

@@ -1,6 +1,7 @@
 #include <featurebooster/featurebooster.hpp>
 #include <iostream>
 
+#include "cli_options.hpp"
 #include "cli_progress.hpp"
 #include "commands.hpp"
 
@@ -24,8 +25,7 @@ void add_boost(CLI::App& app) {
                   "Registry name or JSON configuration for a .pth not named after one");
   cmd->add_option("--output_database_path", o->output_database_path,
                   "Write the boosted database here and leave the input untouched");
-  cmd->add_option("--num_threads", o->num_threads, "Threads (0: one per core)")
-      ->capture_default_str();
+  add_num_threads_option(cmd, o->num_threads);
   cmd->add_option("--backend", o->backend, "Engine: fast, bf16, int8 or reference")
       ->capture_default_str();
   cmd->callback([o] {
@@ -36,6 +36,9 @@ void add_boost(CLI::App& app) {
               << s.seconds << " s -> "
               << (o->output_database_path.empty() ? o->database_path : o->output_database_path)
               << '\n';
+    if (s.num_featureless_images > 0) {
+      std::cout << s.num_featureless_images << " images without keypoints (empty blobs)\n";
+    }
   });
 }
 
@@ -44,8 +47,8 @@ void add_restore(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand("restore", "Put a boosted database's original SIFT back");
   add_database_option(cmd, *path);
   cmd->callback([path] {
-    std::cout << "restored the original descriptors of " << fb::restore_database(*path)
-              << " images\n";
+    const std::size_t n = fb::restore_database(*path);  // nothing is printed when it fails
+    std::cout << "restored the original descriptors of " << n << " images\n";
   });
 }
 

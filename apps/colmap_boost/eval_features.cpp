@@ -11,6 +11,8 @@
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "cli_options.hpp"
+
 namespace fb = featurebooster;
 namespace fs = std::filesystem;
 
@@ -27,8 +29,7 @@ void add_extraction_options(CLI::App* cmd, ExtractionCli& o) {
       ->capture_default_str();
   cmd->add_option("--sift_args", o.sift_args, "Options passed to colmap feature_extractor")
       ->capture_default_str();
-  cmd->add_option("--num_threads", o.num_threads, "Threads (0: one per core)")
-      ->capture_default_str();
+  add_num_threads_option(cmd, o.num_threads);
 }
 
 ExtractionOptions extraction_options(const ExtractionCli& o) {
@@ -179,7 +180,8 @@ EvalFeatures EvalMethod::features(const std::string& dir, const std::string& nam
     return f;
   }
   const fb::RowMatrixXf g = fb::geometry_from_colmap(raw.keypoints, raw.width, raw.height);
-  const fb::RowMatrixXf d = fb::sift_from_uint8(raw.descriptors);
+  const fb::RowMatrixXf d =
+      fb::sift_input_from_uint8(booster_->config().descriptor_input, raw.descriptors);
   if (booster_->config().binary) {
     f.descriptors.binary = true;
     f.descriptors.bits = booster_->boost_binary(g, d);

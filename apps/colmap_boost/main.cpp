@@ -19,6 +19,7 @@ int main(int argc, char** argv) {
   add_pipeline_command(app);
   add_eval_hpatches_command(app);
   add_eval_pairs_command(app);
+  add_eval_sfm_command(app);
   add_draw_matches_command(app);
   try {
     app.parse(argc, argv);

@@ -2,15 +2,32 @@
 #include <iostream>
 #include <map>
 
+#include "cli_options.hpp"
 #include "cli_progress.hpp"
 #include "colmap_runner.hpp"
 #include "commands.hpp"
 
 namespace fb = featurebooster;
 
-MatchStepResult run_match_step(const fb::MatchDatabaseOptions& options, bool verify,
+MatchStepResult run_match_step(fb::MatchDatabaseOptions options, bool verify,
                                const std::string& log_path) {
   MatchStepResult r;
+  if (verify) {
+    // On the staging copy match_database makes: the database changes only if this succeeds.
+    options.verify = [&](const std::string& staging,
+                         const std::vector<std::pair<fb::image_t, fb::image_t>>& ids) {
+      std::map<fb::image_t, std::string> names;
+      for (const auto& im :
+           fb::ColmapDatabase(staging, fb::ColmapDatabase::Mode::kReadOnly).images()) {
+        names[im.image_id] = im.name;
+      }
+      std::vector<std::pair<std::string, std::string>> pairs;
+      pairs.reserve(ids.size());
+      for (const auto& [a, b] : ids) pairs.emplace_back(names[a], names[b]);
+      verify_matches_with_colmap(colmap_run_logging_to(log_path), staging, pairs,
+                                 options.num_threads > 0 ? options.num_threads : -1, {});
+    };
+  }
   r.summary = fb::match_database(options);
   const double pps =
       r.summary.seconds > 0 ? static_cast<double>(r.summary.pairs.size()) / r.summary.seconds : 0.0;
@@ -24,14 +41,16 @@ MatchStepResult run_match_step(const fb::MatchDatabaseOptions& options, bool ver
                     : std::string())
             << (r.summary.options.cross_check ? ", mutual" : "") << "): " << r.summary.num_matches
             << " matches in " << r.summary.seconds << " s, " << pps << " pairs/s\n";
+  if (r.summary.num_featureless_pairs > 0) {
+    std::cout << "skipped " << r.summary.num_featureless_pairs
+              << " pairs with an image without keypoints\n";
+  }
+  if (r.summary.num_duplicate_pairs > 0) {
+    std::cout << "matched " << r.summary.num_duplicate_pairs
+              << " pairs listed more than once only once\n";
+  }
   if (verify) {
     const fb::ColmapDatabase db(options.database_path, fb::ColmapDatabase::Mode::kReadOnly);
-    std::map<fb::image_t, std::string> names;
-    for (const auto& im : db.images()) names[im.image_id] = im.name;
-    std::vector<std::pair<std::string, std::string>> pairs;
-    for (const auto& [a, b] : r.summary.pairs) pairs.emplace_back(names[a], names[b]);
-    verify_matches_with_colmap(colmap_run_logging_to(log_path), options.database_path, pairs,
-                               options.num_threads > 0 ? options.num_threads : -1, {});
     const auto [inlier_pairs, inlier_matches] = db.inlier_statistics();
     r.num_inlier_pairs = inlier_pairs;
     r.num_inlier_matches = inlier_matches;
@@ -43,8 +62,7 @@ MatchStepResult run_match_step(const fb::MatchDatabaseOptions& options, bool ver
 
 void add_match_command(CLI::App& app) {
   auto o = std::make_shared<fb::MatchDatabaseOptions>();
-  auto verify = std::make_shared<int>(1);
-  auto cross_check = std::make_shared<int>(1);
+  auto verify = std::make_shared<bool>(true);
   auto ratio = std::make_shared<double>(0.0);
   auto distance = std::make_shared<double>(0.0);
   CLI::App* cmd = app.add_subcommand(
@@ -62,23 +80,19 @@ void add_match_command(CLI::App& app) {
   cmd->add_option(
       "--max_distance", *distance,
       "Distance test: Hamming bits or L2 (default: the model's; negative switches it off)");
-  cmd->add_option("--cross_check", *cross_check, "Keep mutual nearest neighbours only (0 or 1)")
-      ->capture_default_str();
-  cmd->add_option("--verify", *verify, "Run COLMAP's geometric verification (0 or 1)")
-      ->capture_default_str();
+  add_boolean_option(cmd, "--cross_check", o->cross_check, "Keep mutual nearest neighbours only");
+  add_boolean_option(cmd, "--verify", *verify, "Run COLMAP's geometric verification");
   cmd->add_option("--raw_feature", o->raw_feature, "For raw SIFT databases: sift or rootsift")
       ->capture_default_str()
       ->check(CLI::IsMember({"sift", "rootsift"}));
-  cmd->add_option("--num_threads", o->num_threads, "Threads (0: one per core)")
-      ->capture_default_str();
+  add_num_threads_option(cmd, o->num_threads);
   cmd->callback([=] {
     if (o->match_type == "pairs" && o->match_list_path.empty()) {
       throw fb::Error("--match_type pairs needs --match_list_path");
     }
     if (cmd->count("--max_ratio") > 0) o->max_ratio = *ratio;
     if (cmd->count("--max_distance") > 0) o->max_distance = *distance;
-    o->cross_check = *cross_check != 0;
     o->progress = progress_printer("match", "pairs");
-    run_match_step(*o, *verify != 0, o->database_path + ".colmap.log");
+    run_match_step(*o, *verify, o->database_path + ".colmap.log");
   });
 }

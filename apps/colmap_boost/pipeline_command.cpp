@@ -6,6 +6,7 @@
 #include <iostream>
 #include <regex>
 
+#include "cli_options.hpp"
 #include "cli_progress.hpp"
 #include "colmap_runner.hpp"
 #include "commands.hpp"
@@ -29,7 +30,7 @@ struct PipelineOptions {
   std::string mapper_args;
   int num_threads = 0;
   std::string backend = "fast";
-  int overwrite = 0;
+  bool overwrite = false;
 };
 
 // model_analyzer's report, under the ETH benchmark's names.
@@ -76,7 +77,7 @@ void run_pipeline(const PipelineOptions& o) {
   const std::string db = (w / "database.db").string();
   const fs::path sparse = w / "sparse";
   if (fs::exists(db) || fs::exists(sparse)) {
-    if (o.overwrite == 0) {
+    if (!o.overwrite) {
       throw fb::Error("workspace '" + o.workspace_path +
                       "' already holds a database or sparse models; pass --overwrite 1");
     }
@@ -193,9 +194,7 @@ void add_pipeline_command(CLI::App& app) {
       "--feature_extractor_args", o->feature_extractor_args,
       "Options passed to colmap feature_extractor, e.g. \"--ImageReader.single_camera 1\"");
   cmd->add_option("--mapper_args", o->mapper_args, "Options passed to colmap mapper");
-  cmd->add_option("--num_threads", o->num_threads, "Threads (0: one per core)")
-      ->capture_default_str();
-  cmd->add_option("--overwrite", o->overwrite, "Replace an earlier run in the workspace (0 or 1)")
-      ->capture_default_str();
+  add_num_threads_option(cmd, o->num_threads);
+  add_boolean_option(cmd, "--overwrite", o->overwrite, "Replace an earlier run in the workspace");
   cmd->callback([o] { run_pipeline(*o); });
 }

@@ -3,6 +3,7 @@
 #include <torch/torch.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <chrono>
 #include <featurebooster/colmap_database.hpp>
 #include <featurebooster/evaluation.hpp>
@@ -380,8 +381,8 @@ void train(const TrainOptions& o) {
   if (o.output_path.empty()) throw fb::Error("--output_path is required to train");
   torch::manual_seed(o.seed);
   if (openblas_set_num_threads != nullptr) openblas_set_num_threads(1);
-  torch::set_num_threads(o.num_threads > 0 ? o.num_threads
-                                           : static_cast<int>(std::thread::hardware_concurrency()));
+  const int cores = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  torch::set_num_threads(o.num_threads > 0 ? std::min(o.num_threads, cores) : cores);
   const fb::ModelConfig c = fb::resolve_config(o.model_config);
   if (c.feature != "sift" && c.feature != "orb")
     throw fb::Error("the trainer extracts sift or orb; '" + c.name + "' needs " + c.feature);
@@ -613,8 +614,9 @@ int main(int argc, char** argv) {
   app.add_option("--validate_every", o.validate_every, "Steps between validations and checkpoints")
       ->capture_default_str();
   app.add_option("--seed", o.seed, "Seed: the same seed gives the same run")->capture_default_str();
-  app.add_option("--num_threads", o.num_threads, "Threads (0: one per core)")
-      ->capture_default_str();
+  app.add_option("--num_threads", o.num_threads, "Threads (0: one per core; capped at the cores)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   app.add_option("--stop_at_step", o.stop_at_step,
                  "Stop (with a checkpoint) at this step; --resume continues the same schedule");
   app.add_option("--init", o.init,

@@ -1,6 +1,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <memory>
 #include <optional>
@@ -43,7 +44,8 @@ struct DescriptorState {
 };
 
 // A small typed layer over a COLMAP SQLite database. Works on COLMAP 3.8's schema and newer
-// ones: only the tables and columns it needs are touched, nothing is recreated.
+// ones: only the tables and columns it needs are touched, nothing is recreated, and the journal
+// mode the database has (COLMAP's WAL, or rollback) is never changed.
 class ColmapDatabase {
  public:
   enum class Mode { kReadOnly, kReadWrite };
@@ -53,6 +55,7 @@ class ColmapDatabase {
   ColmapDatabase& operator=(const ColmapDatabase&) = delete;
 
   const std::string& path() const { return path_; }
+  // Every image with its camera's size; an image whose camera row is missing is an error.
   std::vector<ColmapImage> images() const;
   RowMatrixXf keypoints(image_t image_id) const;  // N x 2, 4 or 6 float32 columns
   void write_keypoints(image_t image_id, const RowMatrixXf& keypoints);
@@ -66,16 +69,30 @@ class ColmapDatabase {
   void set_descriptor_state(const DescriptorState& state);
   // Puts the original descriptors back and removes the project's tables.
   std::size_t restore_original_descriptors();
+  // Removes the project's tables without restoring (their descriptors were replaced).
+  void drop_project_tables();
 
   // Matches (uint32 index pairs) for id1 < id2 or id1 > id2; stored as COLMAP does.
   void write_matches(image_t id1, image_t id2, const MatchList& matches);
   MatchList read_matches(image_t id1, image_t id2) const;
   void delete_matches_and_geometries(image_t id1, image_t id2);
+  void clear_matches_and_geometries();
+  // In one transaction of its own: runs `check` (which may throw to write nothing), then replaces
+  // the matches and two-view geometries of `pairs` by those `staging_path` (a copy of this
+  // database) holds for them.
+  void replace_pairs_from(const std::string& staging_path,
+                          const std::vector<std::pair<image_t, image_t>>& pairs,
+                          const std::function<void()>& check);
   std::int64_t num_matched_pairs() const;
   // Pairs with verified inliers and their total number of inlier matches.
   std::pair<std::int64_t, std::int64_t> inlier_statistics() const;
+  // Changes whenever another connection commits to the database (PRAGMA data_version).
+  std::int64_t data_version() const;
+  std::string journal_mode() const;
 
-  // BEGIN IMMEDIATE ... COMMIT; rolls back when destroyed uncommitted (errors, exceptions).
+  // BEGIN IMMEDIATE ... COMMIT: the write lock is taken before the first read, so checks and
+  // reads see what the write will change. A second writer waits (busy timeout), then sees what
+  // the first committed. Rolls back when destroyed uncommitted (errors, exceptions).
   class Transaction {
    public:
     explicit Transaction(ColmapDatabase& db);
@@ -89,15 +106,30 @@ class ColmapDatabase {
     bool done_ = false;
   };
 
-  void exec(const std::string& sql);
-  sqlite3* handle() const { return db_; }
+  // One consistent snapshot for a sequence of reads (BEGIN; first read; ... COMMIT).
+  class ReadTransaction {
+   public:
+    explicit ReadTransaction(const ColmapDatabase& db);
+    ~ReadTransaction();
+    ReadTransaction(const ReadTransaction&) = delete;
+    ReadTransaction& operator=(const ReadTransaction&) = delete;
+
+   private:
+    const ColmapDatabase& db_;
+  };
+
+  // Copies the database (SQLite's online backup) to the existing, empty file `to`; inside a
+  // ReadTransaction the copy is that transaction's snapshot.
+  void copy_to(const std::string& to) const;
 
  private:
+  void exec(const std::string& sql) const;
   std::string path_;
   sqlite3* db_ = nullptr;
 };
 
-// Copies a database with SQLite's online backup (a consistent snapshot).
+// Copies a database with SQLite's online backup (a consistent snapshot) to a new file `to`,
+// written under a temporary name and published only when complete; an existing `to` is refused.
 void copy_database(const std::string& from, const std::string& to);
 
 }  // namespace featurebooster

@@ -28,13 +28,16 @@ struct BoostDatabaseOptions {
 struct BoostDatabaseSummary {
   std::size_t num_images = 0;
   std::size_t num_keypoints = 0;
+  std::size_t num_featureless_images = 0;  // boosted to an empty blob of the boosted width
   double seconds = 0.0;
   DescriptorState state;
 };
 
 // Boosts every image's SIFT descriptors (all keypoints of an image together) in one
 // transaction: on any failure the database is left exactly as it was. The original
-// descriptors are kept in the database for restore_database().
+// descriptors are kept in the database for restore_database(). Featureless images get an empty
+// blob of the boosted width. A second boost of one database waits for the first and is then
+// refused as already boosted; two boosts to one output database: one wins, the other fails.
 BoostDatabaseSummary boost_database(const BoostDatabaseOptions& options);
 
 // Puts the original SIFT descriptors back; returns the number of images restored.
@@ -47,8 +50,10 @@ struct MatchableDescriptors {
   RowMatrixXu8 bits;
 };
 // `raw_feature` ("sift" or "rootsift") says how raw COLMAP SIFT is turned into floats.
+// `image` names the image in errors. A featureless image (0 rows) decodes to 0 rows.
 MatchableDescriptors decode_descriptors(const DescriptorBlob& blob, const DescriptorState& state,
-                                        const std::string& raw_feature);
+                                        const std::string& raw_feature,
+                                        const std::string& image = "");
 // The default ratio / distance test for what the database holds (registry data).
 MatchOptions default_match_options(const DescriptorState& state, const std::string& raw_feature);
 
@@ -62,10 +67,16 @@ struct MatchDatabaseOptions {
   std::string raw_feature = "sift";  // for databases that hold COLMAP's own SIFT
   int num_threads = 0;
   Progress progress;
+  // Geometric verification, run on a staging copy of the database holding the new matches
+  // (path, pairs); only when it succeeds are the pairs' matches and two-view geometries copied
+  // into the database, in one transaction. Unset: the matches are written directly.
+  std::function<void(const std::string&, const std::vector<std::pair<image_t, image_t>>&)> verify;
 };
 
 struct MatchDatabaseSummary {
-  std::vector<std::pair<image_t, image_t>> pairs;
+  std::vector<std::pair<image_t, image_t>> pairs;  // matched and written
+  std::size_t num_featureless_pairs = 0;           // skipped: an image without keypoints
+  std::size_t num_duplicate_pairs = 0;             // in the match list more than once
   std::size_t num_matches = 0;
   double seconds = 0.0;  // matching only, without database IO
   MatchOptions options;
@@ -73,7 +84,9 @@ struct MatchDatabaseSummary {
 };
 
 // Matches image pairs and writes COLMAP's matches table (replacing those pairs' matches and
-// two-view geometries) in one transaction.
+// two-view geometries) in one transaction. All reads come from one snapshot; when another
+// process commits to the database between that snapshot and the write, nothing is written and
+// an error says so. On any failure, verification included, the database is left as it was.
 MatchDatabaseSummary match_database(const MatchDatabaseOptions& options);
 
 }  // namespace featurebooster

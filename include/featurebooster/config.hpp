@@ -10,7 +10,10 @@ namespace featurebooster {
 enum class Activation { kNone, kReLU, kSigmoid, kTanh };
 enum class Attention { kAFT, kMultiHead };  // kMultiHead: the supplement's vanilla variant
 enum class GeometryInput { kXYScaleOrientation, kXYScore };
-enum class DescriptorInput { kL2Normalized, kBitsPlusMinusOne, kFloat };
+// How a feature's stored descriptors become the network's input. kL2FromRootSiftBytes is for
+// networks trained on L2 SIFT (the authors' checkpoints) fed from `colmap feature_extractor`'s
+// bytes, which hold round(512 sqrt(L1 SIFT)): (u / 512)^2, L2-normalised, gives L2 SIFT back.
+enum class DescriptorInput { kL2Normalized, kBitsPlusMinusOne, kFloat, kL2FromRootSiftBytes };
 
 struct MatchDefaults {
   std::optional<double> max_ratio;     // Lowe's ratio test

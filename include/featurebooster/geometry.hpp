@@ -34,6 +34,12 @@ RowMatrixXf sift_from_uint8(const RowMatrixXu8& descriptors);
 void l2_normalize_rows(RowMatrixXf& m);
 // RootSIFT: L1-normalise, square root (rows then have unit L2 norm).
 RowMatrixXf rootsift_from_uint8(const RowMatrixXu8& descriptors);
+// L2 SIFT recovered from `colmap feature_extractor`'s RootSIFT bytes: (u / 512)^2, then
+// L2-normalised per row.
+RowMatrixXf l2_sift_from_rootsift_uint8(const RowMatrixXu8& descriptors);
+// A SIFT model's network input from COLMAP's uint8 descriptors, by its recipe:
+// kL2FromRootSiftBytes as above, otherwise sift_from_uint8.
+RowMatrixXf sift_input_from_uint8(DescriptorInput recipe, const RowMatrixXu8& descriptors);
 
 // Binary descriptors: byte j bit k (LSB first) is column 8j + k; set bits -> +1, clear -> -1.
 RowMatrixXf unpack_bits_pm1(const RowMatrixXu8& packed);

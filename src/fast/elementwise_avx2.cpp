@@ -14,8 +14,9 @@ namespace {
 
 __m256 exp8(__m256 v) {
   namespace c = exp_constants;
+  // NaN stays NaN (MAXPS / MINPS return their second operand when one is NaN).
   const __m256 x =
-      _mm256_min_ps(_mm256_max_ps(v, _mm256_set1_ps(c::kMin)), _mm256_set1_ps(c::kMax));
+      _mm256_min_ps(_mm256_set1_ps(c::kMax), _mm256_max_ps(_mm256_set1_ps(c::kMin), v));
   const __m256 n =
       _mm256_floor_ps(_mm256_fmadd_ps(x, _mm256_set1_ps(c::kLog2e), _mm256_set1_ps(0.5F)));
   __m256 r = _mm256_fnmadd_ps(n, _mm256_set1_ps(c::kLn2High), x);

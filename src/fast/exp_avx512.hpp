@@ -12,9 +12,10 @@ inline constexpr __mmask16 kAllLanes = 0xFFFF;
 
 inline __m512 exp16(__m512 v) {
   namespace c = exp_constants;
-  const __m512 x =
-      _mm512_maskz_min_ps(kAllLanes, _mm512_maskz_max_ps(kAllLanes, v, _mm512_set1_ps(c::kMin)),
-                          _mm512_set1_ps(c::kMax));
+  // MAXPS / MINPS return their second operand when one is NaN: v goes second, so a NaN (from
+  // overflowing weights) stays NaN and the output check sees it, as in the generic code.
+  const __m512 x = _mm512_maskz_min_ps(kAllLanes, _mm512_set1_ps(c::kMax),
+                                       _mm512_maskz_max_ps(kAllLanes, _mm512_set1_ps(c::kMin), v));
   const __m512 n = _mm512_maskz_roundscale_ps(
       kAllLanes, _mm512_fmadd_ps(x, _mm512_set1_ps(c::kLog2e), _mm512_set1_ps(0.5F)),
       _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC);
