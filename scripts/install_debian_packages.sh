@@ -8,6 +8,7 @@ packages=(
   colmap
   libtorch-dev libopenblas0-pthread
   clang-format clang-tidy
+  python3
 )
 export DEBIAN_FRONTEND=noninteractive
 apt-get update -qq

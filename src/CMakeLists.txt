@@ -25,6 +25,7 @@ add_library(featurebooster
   geometry.cpp
   matcher.cpp
   model_loading.cpp
+  multiview.cpp
   network.cpp
   parallel.cpp
   pickle_state_dict.cpp

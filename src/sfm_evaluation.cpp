@@ -119,36 +119,47 @@ bool is_rotation(const Eigen::Matrix3d& r) {
          std::abs(r.determinant() - 1.0) < 1e-3;
 }
 
-CameraPose read_strecha_camera(const fs::path& file) {
-  std::ifstream in(file);
-  std::vector<double> v;
-  for (double x = 0; in >> x;) v.push_back(x);
-  // K (9), distortion (3), R (9), C (3), width and height (2).
-  if (v.size() != 26) {
-    throw Error(file.string() + ": expected 26 numbers (K, distortion, R, C, size), got " +
-                std::to_string(v.size()));
-  }
-  Eigen::Matrix3d camera_to_world;
-  for (std::size_t r = 0; r < 3; ++r) {
-    for (std::size_t c = 0; c < 3; ++c) {
-      camera_to_world(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(c)) =
-          v[12 + 3 * r + c];
-    }
-  }
-  if (!is_rotation(camera_to_world)) throw Error(file.string() + ": R is not a rotation");
-  CameraPose p;
-  p.name = file.stem().string();  // "0000.jpg.camera" -> "0000.jpg"
-  p.rotation = camera_to_world.transpose();
-  p.centre = Eigen::Vector3d(v[21], v[22], v[23]);
-  return p;
-}
-
 double rotation_angle_deg(const Eigen::Matrix3d& r) {
   const double c = std::clamp((r.trace() - 1.0) / 2.0, -1.0, 1.0);
   return std::acos(c) * kRadiansToDegrees;
 }
 
 }  // namespace
+
+PinholeCamera read_strecha_camera(const std::string& file) {
+  std::ifstream in(file);
+  if (!in) throw Error("cannot read '" + file + "'");
+  std::vector<double> v;
+  for (double x = 0; in >> x;) v.push_back(x);
+  // K (9), distortion (3), R (9), C (3), width and height (2).
+  if (v.size() != 26) {
+    throw Error(file + ": expected 26 numbers (K, distortion, R, C, size), got " +
+                std::to_string(v.size()));
+  }
+  Eigen::Matrix3d camera_to_world;
+  PinholeCamera camera;
+  for (std::size_t r = 0; r < 3; ++r) {
+    for (std::size_t c = 0; c < 3; ++c) {
+      const auto row = static_cast<Eigen::Index>(r);
+      const auto col = static_cast<Eigen::Index>(c);
+      camera.intrinsics(row, col) = v[3 * r + c];
+      camera_to_world(row, col) = v[12 + 3 * r + c];
+    }
+  }
+  if (!is_rotation(camera_to_world)) throw Error(file + ": R is not a rotation");
+  if (v[9] != 0.0 || v[10] != 0.0 || v[11] != 0.0) {
+    throw Error(file + ": radial distortion is not supported (expected 0 0 0)");
+  }
+  camera.pose.name = fs::path(file).stem().string();  // "0000.jpg.camera" -> "0000.jpg"
+  camera.pose.rotation = camera_to_world.transpose();
+  camera.pose.centre = Eigen::Vector3d(v[21], v[22], v[23]);
+  camera.width = static_cast<int>(v[24]);
+  camera.height = static_cast<int>(v[25]);
+  if (camera.width <= 0 || camera.height <= 0 || camera.intrinsics(2, 2) != 1.0) {
+    throw Error(file + ": bad image size or intrinsics");
+  }
+  return camera;
+}
 
 std::vector<CameraPose> read_colmap_poses(const std::string& model_path) {
   const fs::path dir(model_path);
@@ -168,7 +179,7 @@ std::vector<CameraPose> read_strecha_cameras(const std::string& gt_path) {
   std::sort(files.begin(), files.end());
   std::vector<CameraPose> poses;
   poses.reserve(files.size());
-  for (const auto& f : files) poses.push_back(read_strecha_camera(f));
+  for (const auto& f : files) poses.push_back(read_strecha_camera(f.string()).pose);
   return poses;
 }
 

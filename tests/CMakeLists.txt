@@ -27,6 +27,7 @@ set(FEATUREBOOSTER_TESTS
   test_parallel
   test_plots
   test_sfm_evaluation
+  test_multiview
   test_weights)
 foreach(name IN LISTS FEATUREBOOSTER_TESTS)
   add_executable(${name} ${name}.cpp)
@@ -76,6 +77,13 @@ if(TARGET featurebooster_train)
             -DIMAGES=${PROJECT_SOURCE_DIR}/examples/scene
             -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/tmp/trainer
             -P ${CMAKE_CURRENT_SOURCE_DIR}/run_trainer_test.cmake)
+  # Real pairs of calibrated scenes (--multiview_path), where ../shared holds them.
+  add_test(NAME Trainer.RealPairsOfCalibratedScenes
+    COMMAND ${CMAKE_COMMAND} -DTRAIN=$<TARGET_FILE:featurebooster_train>
+            -DIMAGES=${PROJECT_SOURCE_DIR}/examples/scene
+            -DSCENES=${PROJECT_SOURCE_DIR}/../shared/data/multiview-gt
+            -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/tmp/trainer_multiview
+            -P ${CMAKE_CURRENT_SOURCE_DIR}/run_trainer_multiview_test.cmake)
 endif()
 
 foreach(name IN ITEMS test_kernels test_linear_aft)
@@ -84,3 +92,17 @@ foreach(name IN ITEMS test_kernels test_linear_aft)
   target_link_libraries(${name} PRIVATE featurebooster GTest::gtest_main featurebooster_warnings)
   gtest_discover_tests(${name})
 endforeach()
+
+# docs/cli.md is generated from colmap_boost's --help texts, and the tables of docs/evaluation.md
+# from the result JSON files (scripts/generate_cli_docs.py, scripts/results_tables.py; Python 3
+# standard library only): these fail, with a diff, when a page and its source disagree.
+find_package(Python3 COMPONENTS Interpreter)
+if(Python3_Interpreter_FOUND)
+  add_test(NAME cli_docs_up_to_date
+    COMMAND ${Python3_EXECUTABLE} scripts/generate_cli_docs.py --check
+            --colmap_boost $<TARGET_FILE:colmap_boost> --docs docs/cli.md
+    WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  add_test(NAME results_tables_up_to_date
+    COMMAND ${Python3_EXECUTABLE} scripts/results_tables.py --check docs/evaluation.md
+    WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+endif()

@@ -123,6 +123,35 @@ TEST(EvalPairs, ScanNetPairsGiveAucsInTheDocumentedJson) {
   }
 }
 
+// Real pairs of a calibrated scene, small enough to be quick: labels from the known cameras
+// must find the correct matches (a wrong camera convention gives an accuracy near 0).
+TEST(EvalMultiview, CalibratedSceneGivesAccuraciesInTheDocumentedJson) {
+  FB_REQUIRE_COLMAP();
+  FB_REQUIRE_SHARED("data/multiview-gt/entry-P10/gt/0000.jpg.camera");
+  const std::string dir = fbtest::temp_dir("eval_multiview");
+  const auto r = colmap_boost("eval_multiview --scene_path " + fbtest::shared_dir() +
+                              "/data/multiview-gt/entry-P10 --scale 0.25 --method sift --method "
+                              "orb --output_path " +
+                              dir + "/r.json");
+  ASSERT_EQ(r.status, 0) << r.output;
+  const nlohmann::json j = nlohmann::json::parse(std::ifstream(dir + "/r.json"));
+  EXPECT_GE(j["num_pairs"].get<int>(), 20);  // the ten views overlap pairwise, mostly
+  EXPECT_LE(j["num_pairs"].get<int>(), 45);
+  for (const char* m : {"sift", "orb"}) {
+    const auto& e = j["methods"].at(m);
+    EXPECT_GT(e["mma3"].get<double>(), 0.2) << m;
+    EXPECT_LE(e["mma3"].get<double>(), 1.0) << m;
+    EXPECT_GT(e["num_correct"].get<double>(), 20.0) << m;
+    EXPECT_LE(e["num_correct"].get<double>(), e["num_matches"].get<double>()) << m;
+  }
+  // A folder without gt/ is refused with what it needs.
+  const auto bad = colmap_boost("eval_multiview --scene_path " + dir + " --method sift " +
+                                "--output_path " + dir + "/bad.json");
+  EXPECT_NE(bad.status, 0);
+  EXPECT_NE(bad.output.find("images/ and gt/NAME.camera"), std::string::npos) << bad.output;
+  EXPECT_FALSE(fs::exists(dir + "/bad.json"));
+}
+
 TEST(DrawMatches, HomographyGroundTruthColoursTheMatches) {
   FB_REQUIRE_COLMAP();
   const std::string root = synthetic_hpatches();

@@ -98,6 +98,24 @@ TEST(FastAp, BothWaysAddsTheSecondImagesQueries) {
               fb::fastap(column, torch::tensor({{1, 0, 0}}), 4.0).ap.item<double>(), 1e-12);
 }
 
+// One hard query (AP 0.001 where the original had 0.5) dominates the paper's per-query term;
+// the pair term compares the mean APs. The third query is not valid for the boosted side.
+TEST(FastAp, PairBoostTermComparesMeanAps) {
+  const fb::FastApResult boosted{torch::tensor({0.5, 0.001, 0.9}),
+                                 torch::tensor({true, true, false})};
+  const fb::FastApResult original{torch::tensor({0.6, 0.5, 0.1}),
+                                  torch::tensor({true, true, true})};
+  const double one_minus_ap = (0.5 + 0.999) / 2.0;
+  EXPECT_NEAR(fb::booster_loss(boosted, original, 10.0).item<double>(),
+              one_minus_ap + 10.0 * ((0.6 / 0.5 - 1.0) + (0.5 / 0.001 - 1.0)) / 2.0, 1e-3);
+  EXPECT_NEAR(fb::booster_loss(boosted, original, 10.0, fb::BoostTerm::kPair).item<double>(),
+              one_minus_ap + 10.0 * (0.55 / 0.2505 - 1.0), 1e-4);
+  // Not worse on average: no boost term, whatever one query does.
+  const fb::FastApResult better{torch::tensor({0.95, 0.3, 0.0}), torch::tensor({true, true, true})};
+  EXPECT_NEAR(fb::booster_loss(better, original, 10.0, fb::BoostTerm::kPair).item<double>(),
+              (0.05 + 0.7 + 1.0) / 3.0, 1e-5);
+}
+
 TEST(TrainingData, LabelsFollowTheReprojectionError) {
   fb::RowMatrixXf first(3, 2), second(3, 2);
   first << 0, 0, 10, 0, 20, 0;

@@ -8,6 +8,7 @@ add_executable(colmap_boost
   draw_matches_command.cpp
   eval_features.cpp
   eval_hpatches_command.cpp
+  eval_multiview_command.cpp
   eval_pairs_command.cpp
   eval_sfm_command.cpp
   export_import_commands.cpp

@@ -13,6 +13,7 @@ void add_match_command(CLI::App& app);
 void add_export_import_commands(CLI::App& app);
 void add_pipeline_command(CLI::App& app);
 void add_eval_hpatches_command(CLI::App& app);
+void add_eval_multiview_command(CLI::App& app);
 void add_eval_pairs_command(CLI::App& app);
 void add_eval_sfm_command(CLI::App& app);
 void add_draw_matches_command(CLI::App& app);

@@ -32,6 +32,15 @@ void add_extraction_options(CLI::App* cmd, ExtractionCli& o) {
   add_num_threads_option(cmd, o.num_threads);
 }
 
+void add_methods_and_results_options(CLI::App* cmd, std::vector<std::string>& methods,
+                                     std::string& output_path) {
+  cmd->add_option("--method", methods,
+                  "sift, rootsift, orb or a model, MODEL@int8 | @bf16 | @reference for another "
+                  "engine (repeatable)")
+      ->required();
+  cmd->add_option("--output_path", output_path, "Results JSON")->required();
+}
+
 ExtractionOptions extraction_options(const ExtractionCli& o) {
   ExtractionOptions x;
   if (o.max_num_features > 0) x.max_num_features = o.max_num_features;

@@ -34,6 +34,9 @@ struct ExtractionCli {
   int num_threads = 0;
 };
 void add_extraction_options(CLI::App* cmd, ExtractionCli& options);
+// --method (repeatable, required) and --output_path (the results JSON) of the evaluation verbs.
+void add_methods_and_results_options(CLI::App* cmd, std::vector<std::string>& methods,
+                                     std::string& output_path);
 // With a fresh scratch folder (removed by the SiftCache that uses it).
 ExtractionOptions extraction_options(const ExtractionCli& options);
 

@@ -118,11 +118,7 @@ void add_eval_hpatches_command(CLI::App& app) {
   cmd->add_option("--root", o->root, "Folder of sequences i_* and v_* (images 1..N, H_1_k)")
       ->required()
       ->check(CLI::ExistingDirectory);
-  cmd->add_option("--method", o->methods,
-                  "sift, rootsift, orb or a model, MODEL@int8 | @bf16 | @reference for another "
-                  "engine (repeatable)")
-      ->required();
-  cmd->add_option("--output_path", o->output_path, "Results JSON")->required();
+  add_methods_and_results_options(cmd, o->methods, o->output_path);
   cmd->add_option("--plot_path", o->plot_path, "MMA curves as PNG");
   add_extraction_options(cmd, o->extraction);
   cmd->callback([o] { run_hpatches(*o); });

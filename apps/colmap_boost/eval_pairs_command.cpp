@@ -98,11 +98,7 @@ void add_eval_pairs_command(CLI::App& app) {
   cmd->add_option("--image_path", o->image_path, "Folder of the images")
       ->required()
       ->check(CLI::ExistingDirectory);
-  cmd->add_option("--method", o->methods,
-                  "sift, rootsift, orb or a model, MODEL@int8 | @bf16 | @reference for another "
-                  "engine (repeatable)")
-      ->required();
-  cmd->add_option("--output_path", o->output_path, "Results JSON")->required();
+  add_methods_and_results_options(cmd, o->methods, o->output_path);
   cmd->add_option("--ransac_threshold", o->ransac_threshold_px,
                   "Essential-matrix RANSAC threshold in pixels")
       ->capture_default_str();

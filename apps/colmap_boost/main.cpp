@@ -18,6 +18,7 @@ int main(int argc, char** argv) {
   add_export_import_commands(app);
   add_pipeline_command(app);
   add_eval_hpatches_command(app);
+  add_eval_multiview_command(app);
   add_eval_pairs_command(app);
   add_eval_sfm_command(app);
   add_draw_matches_command(app);

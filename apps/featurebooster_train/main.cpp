@@ -1,5 +1,7 @@
 // featurebooster_train: trains a booster for SIFT (COLMAP's, through the real colmap), ORB
-// (OpenCV) or a user's configuration of them, on homography pairs made from any image folder.
+// (OpenCV) or a user's configuration of them, on homography pairs made from any image folder
+// and on real pairs of photographs with known cameras (multiview_pairs.hpp).
+#include <malloc.h>
 #include <torch/torch.h>
 
 #include <CLI/CLI.hpp>
@@ -12,6 +14,7 @@
 #include <fstream>
 #include <iostream>
 #include <limits>
+#include <map>
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <optional>
@@ -20,10 +23,12 @@
 #include "../colmap_boost/colmap_runner.hpp"
 #include "../colmap_boost/json_output.hpp"
 #include "fastap.hpp"
+#include "multiview_pairs.hpp"
 #include "optimizer_state.hpp"
 #include "teacher.hpp"
 #include "torch_model.hpp"
 #include "training_data.hpp"
+#include "views.hpp"
 #include "warm_start.hpp"
 
 namespace fb = featurebooster;
@@ -62,50 +67,14 @@ struct TrainOptions {
   std::string init = "raw";
   std::string sequences_path;        // set: write the held-out images as HPatches sequences, exit
   std::string validation_sequences;  // set: validate on these sequences' pairs (1, k) instead
+  fb::train::MultiviewSource multiview;  // real pairs, see prepare_multiview()
+  double multiview_fraction = 0.5;       // of each batch, when there are real pairs
+  bool validate_only = false;            // print the validation of --init and exit
+  fb::BoostTerm boost_term = fb::BoostTerm::kPerQuery;
 };
 
-// One image of a pair, ready for the network.
-struct View {
-  torch::Tensor geometry, descriptors;  // network inputs
-  fb::RowMatrixXf keypoints;            // pixels, centre at 0
-};
-struct Pair {
-  View first, second;
-  Eigen::Matrix3d homography;
-};
-
-View orb_view(const cv::Mat& image, const fb::ModelConfig& c, int max_features) {
-  std::vector<cv::KeyPoint> kps;
-  cv::Mat desc;
-  cv::ORB::create(max_features, 1.2F, 8)->detectAndCompute(image, cv::noArray(), kps, desc);
-  View v;
-  const fb::RowMatrixXf g =
-      fb::geometry_from_opencv(kps, c.opencv_size_divisor, image.cols, image.rows);
-  fb::RowMatrixXu8 bits(desc.rows, desc.cols);
-  for (int i = 0; i < desc.rows; ++i)
-    std::copy(desc.ptr<unsigned char>(i), desc.ptr<unsigned char>(i) + desc.cols,
-              bits.row(i).data());
-  const fb::RowMatrixXf d = fb::unpack_bits_pm1(bits);
-  v.geometry = torch::from_blob(const_cast<float*>(g.data()), {g.rows(), g.cols()}).clone();
-  v.descriptors = torch::from_blob(const_cast<float*>(d.data()), {d.rows(), d.cols()}).clone();
-  v.keypoints.resize(static_cast<Eigen::Index>(kps.size()), 2);
-  for (std::size_t i = 0; i < kps.size(); ++i)
-    v.keypoints.row(static_cast<Eigen::Index>(i)) << kps[i].pt.x, kps[i].pt.y;
-  return v;
-}
-
-View sift_view(const fb::ColmapDatabase& db, const fb::ColmapImage& im) {
-  const fb::RowMatrixXf k = db.keypoints(im.image_id);
-  const fb::DescriptorBlob blob = db.descriptors(im.image_id);
-  const fb::RowMatrixXf g = fb::geometry_from_colmap(k, im.width, im.height);
-  const fb::RowMatrixXf d = fb::sift_from_uint8(
-      Eigen::Map<const fb::RowMatrixXu8>(blob.data.data(), blob.rows, blob.cols));
-  View v;
-  v.geometry = torch::from_blob(const_cast<float*>(g.data()), {g.rows(), g.cols()}).clone();
-  v.descriptors = torch::from_blob(const_cast<float*>(d.data()), {d.rows(), d.cols()}).clone();
-  v.keypoints = k.leftCols(2).array() - 0.5F;  // COLMAP's pixel centre is at 0.5
-  return v;
-}
+using fb::train::Pair;
+using fb::train::View;
 
 // The cached warps are reused by name while their homographies are drawn again from the seed:
 // a cache made with another seed or pair count would pair images with the wrong homographies,
@@ -180,11 +149,12 @@ std::vector<Pair> prepare(const std::vector<fs::path>& images, int pairs_per_ima
   };
   if (c.feature == "orb") {
     for (const auto& [stem, H] : made) {
-      keep({orb_view(cv::imread((dir / (stem + "_a.png")).string(), cv::IMREAD_GRAYSCALE), c,
-                     o.max_num_features),
-            orb_view(cv::imread((dir / (stem + "_b.png")).string(), cv::IMREAD_GRAYSCALE), c,
-                     o.max_num_features),
-            H});
+      keep(
+          {fb::train::orb_view(cv::imread((dir / (stem + "_a.png")).string(), cv::IMREAD_GRAYSCALE),
+                               c, o.max_num_features),
+           fb::train::orb_view(cv::imread((dir / (stem + "_b.png")).string(), cv::IMREAD_GRAYSCALE),
+                               c, o.max_num_features),
+           H});
     }
     return pairs;
   }
@@ -192,19 +162,9 @@ std::vector<Pair> prepare(const std::vector<fs::path>& images, int pairs_per_ima
   if (!fs::exists(db_path)) {
     std::cerr << "train: colmap feature_extractor on " << made.size() * 2 << " " << tag
               << " images\n";
-    // The evaluations' SIFT settings: train on the features the model is measured on.
-    std::vector<std::string> args = {"--database_path",
-                                     db_path + ".tmp",
-                                     "--image_path",
-                                     dir.string(),
-                                     "--SiftExtraction.use_gpu",
-                                     "0",
-                                     "--SiftExtraction.max_num_features",
-                                     std::to_string(o.max_num_features)};
-    for (const std::string& arg : fb::default_eval_sift_args()) args.push_back(arg);
-    run_colmap(colmap_run_logging_to((dir / "colmap.log").string()), "feature_extractor", args);
+    fb::train::extract_colmap_sift(dir.string(), db_path, o.max_num_features,
+                                   (dir / "colmap.log").string());
     check_or_record_sift_features(dir, o.max_num_features, true);
-    fs::rename(db_path + ".tmp", db_path);
   } else {
     check_or_record_sift_features(dir, o.max_num_features, false);
   }
@@ -212,8 +172,8 @@ std::vector<Pair> prepare(const std::vector<fs::path>& images, int pairs_per_ima
   std::map<std::string, fb::ColmapImage> by_name;
   for (const auto& im : db.images()) by_name[im.name] = im;
   for (const auto& [stem, H] : made) {
-    keep({sift_view(db, by_name.at(stem + "_a.png")), sift_view(db, by_name.at(stem + "_b.png")),
-          H});
+    keep({fb::train::sift_view(db, by_name.at(stem + "_a.png"), c),
+          fb::train::sift_view(db, by_name.at(stem + "_b.png"), c), H});
   }
   return pairs;
 }
@@ -234,9 +194,10 @@ std::vector<Pair> sequence_pairs(const TrainOptions& o, const fb::ModelConfig& c
   };
   if (c.feature == "orb") {
     for (const auto& s : sequences) {
-      const View reference = orb_view(image_of(s, 0), c, fb::kDefaultEvalOrbFeatures);
+      const View reference = fb::train::orb_view(image_of(s, 0), c, fb::kDefaultEvalOrbFeatures);
       for (std::size_t k = 1; k < s.images.size(); ++k)
-        pairs.push_back({reference, orb_view(image_of(s, k), c, fb::kDefaultEvalOrbFeatures),
+        pairs.push_back({reference,
+                         fb::train::orb_view(image_of(s, k), c, fb::kDefaultEvalOrbFeatures),
                          s.homographies[k - 1]});
     }
     return pairs;
@@ -247,11 +208,8 @@ std::vector<Pair> sequence_pairs(const TrainOptions& o, const fb::ModelConfig& c
   const std::string db_path = (scratch / "database.db").string();
   std::cerr << "train: colmap feature_extractor on the sequences in " << o.validation_sequences
             << "\n";
-  std::vector<std::string> args = {
-      "--database_path",          db_path, "--image_path", o.validation_sequences,
-      "--SiftExtraction.use_gpu", "0"};
-  for (const std::string& arg : fb::default_eval_sift_args()) args.push_back(arg);
-  run_colmap(colmap_run_logging_to((scratch / "colmap.log").string()), "feature_extractor", args);
+  fb::train::extract_colmap_sift(o.validation_sequences, db_path, 0,
+                                 (scratch / "colmap.log").string());
   {
     const fb::ColmapDatabase db(db_path, fb::ColmapDatabase::Mode::kReadOnly);
     std::map<std::string, fb::ColmapImage> by_name;
@@ -261,7 +219,7 @@ std::vector<Pair> sequence_pairs(const TrainOptions& o, const fb::ModelConfig& c
           (fs::relative(s.path, o.validation_sequences) / s.images[k]).generic_string();
       const auto it = by_name.find(name);
       if (it == by_name.end()) throw fb::Error("colmap extracted no features for '" + name + "'");
-      return sift_view(db, it->second);
+      return fb::train::sift_view(db, it->second, c);
     };
     for (const auto& s : sequences) {
       const View reference = view_of(s, 0);
@@ -292,10 +250,18 @@ torch::Tensor distances(const torch::Tensor& a, const torch::Tensor& b, bool bin
 }
 
 torch::Tensor labels_of(const Pair& p, double positive_px, double negative_px) {
+  if (p.real()) return p.labels.to(torch::kInt32);
   const Eigen::MatrixXi l = fb::homography_labels(p.first.keypoints, p.second.keypoints,
                                                   p.homography, positive_px, negative_px);
   const Eigen::Matrix<int, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> r = l;
   return torch::from_blob(const_cast<int*>(r.data()), {r.rows(), r.cols()}, torch::kInt32).clone();
+}
+
+// The model's outputs (or, not boosted, the raw descriptors) of one view.
+fb::RowMatrixXf outputs_of(fb::TorchBooster& model, const View& v, bool boosted) {
+  torch::Tensor out = boosted ? model->forward(v.geometry, v.descriptors) : v.descriptors;
+  out = out.contiguous();
+  return Eigen::Map<const fb::RowMatrixXf>(out.data_ptr<float>(), out.size(0), out.size(1));
 }
 
 // Mean matching accuracy at 3 px with mutual nearest neighbours, as eval_hpatches measures it.
@@ -309,12 +275,7 @@ double validation_mma3(const std::vector<Pair>& pairs, fb::TorchBooster& model, 
     // A view without features (a blank image of a sequence) has no matches: accuracy 0, as
     // eval_hpatches counts it.
     if (p.first.keypoints.rows() == 0 || p.second.keypoints.rows() == 0) continue;
-    auto describe = [&](const View& v) {
-      torch::Tensor out = boosted ? model->forward(v.geometry, v.descriptors) : v.descriptors;
-      out = out.contiguous();
-      return fb::RowMatrixXf(
-          Eigen::Map<const fb::RowMatrixXf>(out.data_ptr<float>(), out.size(0), out.size(1)));
-    };
+    const auto describe = [&](const View& v) { return outputs_of(model, v, boosted); };
     const fb::RowMatrixXf a = describe(p.first), b = describe(p.second);
     const bool binary =
         boosted ? c.binary : c.descriptor_input == fb::DescriptorInput::kBitsPlusMinusOne;
@@ -323,6 +284,34 @@ double validation_mma3(const std::vector<Pair>& pairs, fb::TorchBooster& model, 
     sum += fb::match_accuracy(p.first.keypoints, p.second.keypoints, m, p.homography, {3.0})[0];
   }
   return pairs.empty() ? 0.0 : sum / static_cast<double>(pairs.size());
+}
+
+// Matching accuracy of mutual nearest neighbours on real pairs (see labelled_accuracy()),
+// averaged over the pairs.
+fb::train::LabelledAccuracy real_validation(const std::vector<Pair>& pairs, fb::TorchBooster& model,
+                                            bool boosted) {
+  torch::NoGradGuard no_grad;
+  const fb::ModelConfig& c = model->config();
+  fb::train::LabelledAccuracy mean;
+  for (const Pair& p : pairs) {
+    const auto describe = [&](const View& v) { return outputs_of(model, v, boosted); };
+    const bool binary =
+        boosted ? c.binary : c.descriptor_input == fb::DescriptorInput::kBitsPlusMinusOne;
+    const auto r = fb::train::labelled_accuracy(p, describe(p.first), describe(p.second), binary);
+    mean.mma += r.mma;
+    mean.correct_per_pair += r.correct_per_pair;
+    mean.matches_per_pair += r.matches_per_pair;
+  }
+  if (!pairs.empty()) {
+    const auto n = static_cast<double>(pairs.size());
+    mean = {mean.mma / n, mean.correct_per_pair / n, mean.matches_per_pair / n};
+  }
+  return mean;
+}
+
+std::string summary(const fb::train::LabelledAccuracy& a) {
+  return "MMA@3 " + std::to_string(a.mma) + ", correct " + std::to_string(a.correct_per_pair) +
+         " of " + std::to_string(a.matches_per_pair) + " matches per pair";
 }
 
 double learning_rate(const TrainOptions& o, int step) {
@@ -378,31 +367,51 @@ void write_sequences(const TrainOptions& o) {
 }
 
 void train(const TrainOptions& o) {
-  if (o.output_path.empty()) throw fb::Error("--output_path is required to train");
+  if (o.output_path.empty() && !o.validate_only) {
+    throw fb::Error("--output_path is required to train");
+  }
   torch::manual_seed(o.seed);
   if (openblas_set_num_threads != nullptr) openblas_set_num_threads(1);
+  // Every pair allocates and frees tensors of N x M floats (megabytes). glibc hands such blocks
+  // back to the kernel at once, and each step then page-faults them in again: keeping them in
+  // the heap made real pairs of 1024 keypoints train 1.65x faster.
+  mallopt(M_MMAP_THRESHOLD, 1 << 30);
+  mallopt(M_TRIM_THRESHOLD, 1 << 30);
+  mallopt(M_TOP_PAD, 256 << 20);
   const int cores = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
   torch::set_num_threads(o.num_threads > 0 ? std::min(o.num_threads, cores) : cores);
-  const fb::ModelConfig c = fb::resolve_config(o.model_config);
+  // A model file validated alone brings its own configuration (an authors' .pth its recipe).
+  const bool init_is_model = o.init != "raw" && o.init != "sqrt" && o.init != "random";
+  const fb::ModelConfig c = o.validate_only && init_is_model ? fb::load_model(o.init).config
+                                                             : fb::resolve_config(o.model_config);
   if (c.feature != "sift" && c.feature != "orb")
     throw fb::Error("the trainer extracts sift or orb; '" + c.name + "' needs " + c.feature);
   const auto [images, validation] = split_images(o);
-  const std::vector<Pair> train_pairs = prepare(images, o.pairs_per_image, "train", o, c);
+  const std::vector<Pair> train_pairs = o.validate_only || o.multiview_fraction >= 1.0
+                                            ? std::vector<Pair>{}
+                                            : prepare(images, o.pairs_per_image, "train", o, c);
   const std::vector<Pair> val_pairs =
       o.validation_sequences.empty() ? prepare(validation, 1, "val", o, c) : sequence_pairs(o, c);
-  std::cerr << "train: " << train_pairs.size() << " training pairs, " << val_pairs.size()
-            << " validation pairs"
+  fb::train::MultiviewPairs real;
+  if (!o.multiview.train_scenes.empty() || !o.multiview.validation_scenes.empty())
+    real = fb::train::prepare_multiview(o.multiview, c, o.work_path);
+  if (o.validate_only) real.train.clear();
+  std::cerr << "train: " << train_pairs.size() << " homography and " << real.train.size()
+            << " real training pairs; " << val_pairs.size() << " homography validation pairs"
             << (o.validation_sequences.empty() ? "" : " (from " + o.validation_sequences + ")")
-            << "\n";
+            << ", " << real.validation.size() << " real\n";
+  if (!o.validate_only && train_pairs.empty() && real.train.empty())
+    throw fb::Error("no training pairs");
 
   fb::TorchBooster model(c);
   if (o.init == "raw" || o.init == "sqrt") {
     model->import_tensors(fb::raw_descriptor_start(
-        c, o.seed, descriptor_sample(train_pairs),
+        c, o.seed, descriptor_sample(train_pairs.empty() ? real.train : train_pairs),
         o.init == "raw" ? fb::RawMapping::kIdentity : fb::RawMapping::kSquareRoot));
   } else if (o.init == "random") {
     model->import_tensors(fb::random_weights(c, o.seed));
-  } else if (fs::path(o.init).extension() == ".safetensors") {
+  } else if (fs::path(o.init).extension() == ".safetensors" ||
+             (o.validate_only && fs::path(o.init).extension() == ".pth")) {
     const fb::LoadedModel start = fb::load_model(o.init);
     if (c.binary && !start.config.binary) {
       model->import_tensors(fb::binary_start_from_float(c, start.config, start.tensors, o.seed));
@@ -436,11 +445,23 @@ void train(const TrainOptions& o) {
   if (!o.teacher.empty()) teacher.emplace(fb::load_model(o.teacher), c);
   const bool binary = c.binary;
   const bool input_binary = c.descriptor_input == fb::DescriptorInput::kBitsPlusMinusOne;
-  std::cerr << "train: validation MMA@3 of the raw descriptors "
-            << validation_mma3(val_pairs, model, false) << '\n';
-  std::cerr << "train: validation MMA@3 at the start " << validation_mma3(val_pairs, model, true)
-            << '\n';
-  std::vector<fb::FastApResult> originals(train_pairs.size());
+  // What selects the best checkpoint: the homography validation's MMA@3, averaged with the
+  // real pairs' where there are any.
+  const auto validate = [&](bool boosted, const std::string& what) {
+    const double mma = validation_mma3(val_pairs, model, boosted);
+    std::cerr << "train: " << what << " " << mma;
+    if (real.validation.empty()) {
+      std::cerr << '\n';
+      return mma;
+    }
+    const fb::train::LabelledAccuracy r = real_validation(real.validation, model, boosted);
+    std::cerr << "; real pairs " << summary(r) << '\n';
+    return (mma + r.mma) / 2.0;
+  };
+  validate(false, "validation MMA@3 of the raw descriptors");
+  validate(true, "validation MMA@3 at the start");
+  if (o.validate_only) return;
+  std::vector<fb::FastApResult> originals(train_pairs.size()), real_originals(real.train.size());
   const auto t0 = std::chrono::steady_clock::now();
   const int last = o.stop_at_step > 0 ? std::min(o.stop_at_step, o.steps) : o.steps;
   double largest_norm = 0.0;
@@ -452,14 +473,21 @@ void train(const TrainOptions& o) {
       static_cast<torch::optim::AdamWOptions&>(group.options()).lr(learning_rate(o, step));
     // The pairs of a step depend only on (seed, step): a resumed run sees what a whole one would.
     std::mt19937 pick(o.seed * 1000003U + static_cast<unsigned>(step));
-    std::uniform_int_distribution<std::size_t> any(0, train_pairs.size() - 1);
     optimiser.zero_grad();
     double step_loss = 0.0;
     for (int b = 0; b < o.batch_size; ++b) {
-      const std::size_t index = any(pick);
-      const Pair& p = train_pairs[index];
+      // Real pairs with probability --multiview_fraction (drawn only when there are any, so
+      // that homography-only runs repeat earlier ones).
+      const bool from_real =
+          !real.train.empty() &&
+          (train_pairs.empty() || std::bernoulli_distribution(o.multiview_fraction)(pick));
+      const std::vector<Pair>& pool = from_real ? real.train : train_pairs;
+      const std::size_t index =
+          std::uniform_int_distribution<std::size_t>(0, pool.size() - 1)(pick);
+      const Pair& p = pool[index];
       const torch::Tensor labels = labels_of(p, o.positive_px, o.negative_px);
-      fb::FastApResult& original = originals[index];  // fixed: computed once per pair
+      // fixed: computed once per pair
+      fb::FastApResult& original = (from_real ? real_originals : originals)[index];
       if (!original.ap.defined()) {
         original =
             fb::pair_fastap(distances(p.first.descriptors, p.second.descriptors, input_binary),
@@ -469,7 +497,7 @@ void train(const TrainOptions& o) {
       const torch::Tensor bb = model->forward(p.second.geometry, p.second.descriptors);
       const torch::Tensor d = distances(a, bb, binary);
       const auto boosted = fb::pair_fastap(d, labels, output_range, o.bins, o.symmetric);
-      torch::Tensor loss = fb::booster_loss(boosted, original, o.lambda);
+      torch::Tensor loss = fb::booster_loss(boosted, original, o.lambda, o.boost_term);
       if (o.unmatched_weight > 0.0) {
         loss = loss + o.unmatched_weight *
                           fb::unmatched_penalty(d, labels, o.unmatched_margin, o.symmetric);
@@ -513,8 +541,7 @@ void train(const TrainOptions& o) {
       largest_norm = 0.0;
     }
     if (done % o.validate_every == 0 || done == last) {
-      const double mma = validation_mma3(val_pairs, model, true);
-      std::cerr << "train: step " << done << " validation MMA@3 " << mma << '\n';
+      const double mma = validate(true, "step " + std::to_string(done) + " validation MMA@3");
       if (mma > best.mma) {
         best = {mma, done};
         fb::save_model((fs::path(o.work_path) / "best.safetensors").string(), c,
@@ -551,7 +578,7 @@ void add_softmax_term(CLI::App& app, const std::string& name, double& weight, do
 int main(int argc, char** argv) {
   CLI::App app{
       "featurebooster_train: train a FeatureBooster network on homography pairs of an image "
-      "folder"};
+      "folder and real pairs of scenes with known cameras"};
   TrainOptions o;
   app.add_option("--image_path", o.image_path, "Folder of training images")
       ->required()
@@ -568,6 +595,12 @@ int main(int argc, char** argv) {
   app.add_option("--warmup", o.warmup, "Linear warm-up steps, then cosine decay")
       ->capture_default_str();
   app.add_option("--lambda", o.lambda, "Weight of the boost term")->capture_default_str();
+  app.add_option("--boost_term", o.boost_term,
+                 "query: the paper's AP(original) / AP(boosted) per query; pair: of the pair's "
+                 "mean APs (hard real pairs make per-query ratios of hundreds)")
+      ->transform(CLI::CheckedTransformer(std::map<std::string, fb::BoostTerm>{
+          {"query", fb::BoostTerm::kPerQuery}, {"pair", fb::BoostTerm::kPair}}))
+      ->default_str("query");
   app.add_option("--bins", o.bins, "FastAP histogram bins")
       ->capture_default_str()
       ->check(CLI::Range(2, 1000));
@@ -642,6 +675,28 @@ int main(int argc, char** argv) {
                  "--write_sequences wrote from the held-out images), with eval_hpatches's "
                  "features: the validation MMA@3 is then eval_hpatches's")
       ->check(CLI::ExistingDirectory);
+  app.add_option("--multiview_path", o.multiview.train_scenes,
+                 "Real pairs for training: a scene folder with images/ and gt/*.camera (Strecha's "
+                 "format, as in ../shared/data/multiview-gt); repeatable")
+      ->check(CLI::ExistingDirectory);
+  app.add_option("--multiview_holdout", o.multiview.holdout,
+                 "The last images (by name) of each --multiview_path scene validate instead")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--multiview_validation_path", o.multiview.validation_scenes,
+                 "A scene whose every pair validates (never trained on); repeatable")
+      ->check(CLI::ExistingDirectory);
+  app.add_option("--multiview_scale", o.multiview.scale,
+                 "The scenes' images are resized by this before extraction")
+      ->capture_default_str()
+      ->check(CLI::Range(0.05, 1.0));
+  app.add_option("--multiview_fraction", o.multiview_fraction,
+                 "Share of each batch drawn from the real pairs (1: real pairs only)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1.0));
+  app.add_flag("--validate_only", o.validate_only,
+               "Print the validation of the raw descriptors and of --init (a .safetensors or "
+               "an authors' .pth) and exit");
   app.add_flag("--resume", o.resume, "Continue from WORK/checkpoint.safetensors");
   try {
     app.parse(argc, argv);
@@ -649,6 +704,9 @@ int main(int argc, char** argv) {
       throw fb::Error("--negative_px must be at least --positive_px");
     if (o.teacher.empty() != (o.distill_weight == 0.0))
       throw fb::Error("--teacher and --distill_weight go together");
+    o.multiview.max_features = o.max_num_features;
+    o.multiview.positive_px = o.positive_px;
+    o.multiview.negative_px = o.negative_px;
     if (o.sequences_path.empty()) {
       train(o);
     } else {

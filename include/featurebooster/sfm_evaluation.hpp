@@ -15,6 +15,16 @@ struct CameraPose {
   Eigen::Vector3d centre = Eigen::Vector3d::Zero();
 };
 
+// A calibrated pinhole camera (no distortion): a world point X is seen at pixel
+// intrinsics * pose.rotation * (X - pose.centre), dehomogenised; pixel centres at integers.
+struct PinholeCamera {
+  CameraPose pose;
+  Eigen::Matrix3d intrinsics = Eigen::Matrix3d::Identity();
+  int width = 0, height = 0;
+};
+// One of Strecha's NAME.camera files; refuses non-zero distortion.
+PinholeCamera read_strecha_camera(const std::string& file);
+
 // The registered images of a COLMAP sparse model folder (images.bin, or images.txt).
 std::vector<CameraPose> read_colmap_poses(const std::string& model_path);
 // Strecha et al.'s ground truth: a folder of NAME.camera files (K, distortion, R camera to world,

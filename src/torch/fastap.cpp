@@ -142,15 +142,21 @@ torch::Tensor binary_distances(const torch::Tensor& a, const torch::Tensor& b) {
          2.0;
 }
 
-torch::Tensor booster_loss(const FastApResult& boosted, const FastApResult& original,
-                           double lambda) {
+torch::Tensor booster_loss(const FastApResult& boosted, const FastApResult& original, double lambda,
+                           BoostTerm term) {
   const torch::Tensor valid = boosted.valid & original.valid;
   const torch::Tensor count = valid.sum().clamp_min(1).to(boosted.ap.dtype());
   const torch::Tensor mask = valid.to(boosted.ap.dtype());
   const torch::Tensor ap = boosted.ap;
+  const torch::Tensor one_minus_ap = ((1.0 - ap) * mask).sum() / count;
+  if (term == BoostTerm::kPair) {
+    const torch::Tensor mean_ap = (ap * mask).sum() / count;
+    const torch::Tensor ratio =
+        (original.ap.detach() * mask).sum() / count / mean_ap.clamp_min(1e-6);
+    return one_minus_ap + lambda * torch::relu(ratio - 1.0);
+  }
   const torch::Tensor ratio = original.ap.detach() / ap.clamp_min(1e-6);
-  return ((1.0 - ap) * mask).sum() / count +
-         lambda * (torch::relu(ratio - 1.0) * mask).sum() / count;
+  return one_minus_ap + lambda * (torch::relu(ratio - 1.0) * mask).sum() / count;
 }
 
 }  // namespace featurebooster

@@ -66,8 +66,11 @@ torch::Tensor float_distances(const torch::Tensor& a, const torch::Tensor& b);
 torch::Tensor binary_distances(const torch::Tensor& a, const torch::Tensor& b);
 
 // The paper's loss: mean (1 - AP(boosted)) + lambda * mean(max(0, AP(original) / AP(boosted) - 1))
-// over the valid queries: boosting must not do worse than the original descriptor.
+// over the valid queries: boosting must not do worse than the original descriptor. kPair
+// compares the pair's mean APs instead: on real pairs a query the original ranks well and the
+// boosted one badly (AP 1e-3) gives a ratio of hundreds, one query then outweighs the pair.
+enum class BoostTerm { kPerQuery, kPair };
 torch::Tensor booster_loss(const FastApResult& boosted, const FastApResult& original,
-                           double lambda = 10.0);
+                           double lambda = 10.0, BoostTerm term = BoostTerm::kPerQuery);
 
 }  // namespace featurebooster

@@ -1,0 +1,42 @@
+#pragma once
+// The trainer's second data source: real pairs of photographs with known cameras.
+#include <string>
+#include <vector>
+
+#include "views.hpp"
+
+namespace featurebooster::train {
+
+struct MultiviewSource {
+  std::vector<std::string> train_scenes;       // SCENE/images/*.jpg, SCENE/gt/*.camera
+  std::vector<std::string> validation_scenes;  // every pair of these validates
+  int holdout = 5;         // the last images (by name) of each training scene validate
+  double scale = 0.5;      // images (and cameras) resized by this before extraction
+  int min_positives = 32;  // a pair with fewer labelled correspondences is dropped
+  double positive_px = 3.0, negative_px = 15.0;  // at the resized scale
+  int max_features = 2048;
+};
+
+struct MultiviewPairs {
+  std::vector<Pair> train, validation;
+};
+
+// Resized images, COLMAP SIFT, depth triangulated from raw SIFT matches with the known
+// cameras, then each overlapping pair labelled (multiview_labels). Cached in
+// WORK/multiview-SCENE (refused when made with other settings). Pairs between a training and
+// a held-out image are dropped. ORB configurations get ORB views of the same images, labelled
+// with the SIFT depths.
+MultiviewPairs prepare_multiview(const MultiviewSource& source, const ModelConfig& c,
+                                 const std::string& work_path);
+
+// Mutual nearest neighbours of one real pair judged by its labels (judge_matches()): the
+// accuracy, and the correct and all matches.
+struct LabelledAccuracy {
+  double mma = 0.0;
+  double correct_per_pair = 0.0;
+  double matches_per_pair = 0.0;
+};
+LabelledAccuracy labelled_accuracy(const Pair& p, const RowMatrixXf& first,
+                                   const RowMatrixXf& second, bool binary);
+
+}  // namespace featurebooster::train
