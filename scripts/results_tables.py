@@ -101,6 +101,16 @@ def pairs_table(report):
     return lines
 
 
+def multiview_table(report):
+    lines = [f"| method ({report['num_pairs']} pairs of `{report['scene']}`, scale "
+             f"{report['scale']}) | MMA@3 | correct | matches |",
+             "|---|---:|---:|---:|"]
+    for method, m in sorted(report["methods"].items(), key=order):
+        lines.append(f"| {label(method)} | {fmt(m['mma3'], 3)} | {fmt(m['num_correct'], 1)} | "
+                     f"{fmt(m['num_matches'], 1)} |")
+    return lines
+
+
 def sfm_table(report):
     return ["| model | registered | centre RMSE | centre max | rotation median (°) | rotation max (°) |",
             "|---|---:|---:|---:|---:|---:|",
@@ -149,6 +159,8 @@ def table(report):
             return hpatches_table(report)
         if "auc" in first:
             return pairs_table(report)
+        if "mma3" in first:
+            return multiview_table(report)
     if "centre_rmse" in report:
         return sfm_table(report)
     if "num_sparse_points" in report:
@@ -167,7 +179,7 @@ def render(path):
         except json.JSONDecodeError as e:
             raise ValueError(f"{path}: not JSON ({e})") from e
     if lines is None:
-        raise ValueError(f"{path}: not a report of eval_hpatches, eval_pairs, eval_sfm, "
+        raise ValueError(f"{path}: not a report of eval_hpatches, eval_pairs, eval_multiview, eval_sfm, "
                          "pipeline or bench")
     return "\n".join(lines) + f"\n\nSource: `{path}`.\n"
 

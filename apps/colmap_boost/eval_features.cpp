@@ -133,9 +133,16 @@ EvalMethod::EvalMethod(std::string spec) : spec_(std::move(spec)) {
 }
 
 std::string EvalMethod::label() const {
-  if (!booster_) return spec_;
+  // What COLMAP stores is RootSIFT; an authors' checkpoint is told apart from our model of the
+  // same name.
+  if (!booster_) return spec_ == "sift" ? "COLMAP SIFT (RootSIFT)" : spec_;
   const fb::Backend b = booster_->engine().backend;
-  return booster_->config().name + (b == fb::Backend::kFast ? "" : " " + fb::backend_name(b));
+  const fs::path file(spec_.substr(0, spec_.rfind('@')));
+  // A .safetensors file is named by its stem: several files may hold one configuration.
+  const std::string name = file.extension() == ".safetensors" ? file.stem().string()
+                           : file.extension() == ".pth" ? booster_->config().name + " (authors')"
+                                                        : booster_->config().name;
+  return name + (b == fb::Backend::kFast ? "" : " " + fb::backend_name(b));
 }
 
 fb::MatchOptions EvalMethod::default_match_options() const {

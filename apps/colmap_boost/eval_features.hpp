@@ -70,7 +70,7 @@ class EvalMethod {
  public:
   explicit EvalMethod(std::string spec);
   const std::string& name() const { return spec_; }  // as given: the results' key
-  std::string label() const;                         // short: the model's name, for pictures
+  std::string label() const;  // for tables and pictures: the model's name, (authors') for a .pth
   const std::string& feature() const { return feature_; }
   // The method's own ratio / distance test (registry), mutual check on.
   featurebooster::MatchOptions default_match_options() const;

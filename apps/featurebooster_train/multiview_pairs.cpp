@@ -59,7 +59,7 @@ Scene load_scene(const fs::path& path, const MultiviewSource& s, const ModelConf
     const auto it = by_name.find(png);
     if (it == by_name.end()) throw Error("colmap extracted no features for '" + png + "'");
     const DescriptorBlob blob = db.descriptors(it->second.image_id);
-    sift_keypoints.push_back(db.keypoints(it->second.image_id).leftCols(2).array() - 0.5F);
+    sift_keypoints.emplace_back(db.keypoints(it->second.image_id).leftCols(2).array() - 0.5F);
     sift_descriptors.push_back(
         sift_from_uint8(Eigen::Map<const RowMatrixXu8>(blob.data.data(), blob.rows, blob.cols)));
     scene.views.push_back(c.feature == "orb"
