@@ -3,20 +3,23 @@
 #include <CLI/CLI.hpp>
 #include <featurebooster/colmap_steps.hpp>
 
-// Each verb registers its options and its callback on the top-level app.
-void add_convert_command(CLI::App& app);
-void add_models_command(CLI::App& app);
-void add_boost_image_command(CLI::App& app);
+// Each verb registers its options and its callback on the top-level app (main.cpp adds them in
+// alphabetical order, which --help lists).
 void add_bench_command(CLI::App& app);
-void add_boost_restore_commands(CLI::App& app);
-void add_match_command(CLI::App& app);
-void add_export_import_commands(CLI::App& app);
-void add_pipeline_command(CLI::App& app);
+void add_boost_command(CLI::App& app);
+void add_boost_image_command(CLI::App& app);
+void add_convert_command(CLI::App& app);
+void add_draw_matches_command(CLI::App& app);
 void add_eval_hpatches_command(CLI::App& app);
 void add_eval_multiview_command(CLI::App& app);
 void add_eval_pairs_command(CLI::App& app);
 void add_eval_sfm_command(CLI::App& app);
-void add_draw_matches_command(CLI::App& app);
+void add_export_command(CLI::App& app);
+void add_import_command(CLI::App& app);
+void add_match_command(CLI::App& app);
+void add_models_command(CLI::App& app);
+void add_pipeline_command(CLI::App& app);
+void add_restore_command(CLI::App& app);
 
 // Matching plus optional COLMAP verification, shared by `match` and `pipeline`.
 struct MatchStepResult {

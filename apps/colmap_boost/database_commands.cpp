@@ -13,7 +13,9 @@ void add_database_option(CLI::App* cmd, std::string& path) {
   cmd->add_option("--database_path", path, "COLMAP database")->required()->check(CLI::ExistingFile);
 }
 
-void add_boost(CLI::App& app) {
+}  // namespace
+
+void add_boost_command(CLI::App& app) {
   auto o = std::make_shared<fb::BoostDatabaseOptions>();
   CLI::App* cmd = app.add_subcommand(
       "boost", "Boost the SIFT descriptors of a COLMAP database (one transaction; originals kept)");
@@ -42,7 +44,7 @@ void add_boost(CLI::App& app) {
   });
 }
 
-void add_restore(CLI::App& app) {
+void add_restore_command(CLI::App& app) {
   auto path = std::make_shared<std::string>();
   CLI::App* cmd = app.add_subcommand("restore", "Put a boosted database's original SIFT back");
   add_database_option(cmd, *path);
@@ -50,11 +52,4 @@ void add_restore(CLI::App& app) {
     const std::size_t n = fb::restore_database(*path);  // nothing is printed when it fails
     std::cout << "restored the original descriptors of " << n << " images\n";
   });
-}
-
-}  // namespace
-
-void add_boost_restore_commands(CLI::App& app) {
-  add_boost(app);
-  add_restore(app);
 }

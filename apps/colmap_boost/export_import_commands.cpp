@@ -5,10 +5,9 @@
 
 namespace fb = featurebooster;
 
-void add_export_import_commands(CLI::App& app) {
+void add_export_command(CLI::App& app) {
   auto db = std::make_shared<std::string>();
   auto dir = std::make_shared<std::string>();
-  auto type = std::make_shared<std::string>("auto");
   CLI::App* ex = app.add_subcommand(
       "export",
       "Write a database's features in the ETH benchmark layout (keypoints/, descriptors/)");
@@ -20,6 +19,12 @@ void add_export_import_commands(CLI::App& app) {
     std::cout << "exported " << s.num_images << " images, " << s.num_keypoints << " keypoints ("
               << s.descriptor_kind << ") to " << *dir << '\n';
   });
+}
+
+void add_import_command(CLI::App& app) {
+  auto db = std::make_shared<std::string>();
+  auto dir = std::make_shared<std::string>();
+  auto type = std::make_shared<std::string>("auto");
   CLI::App* im = app.add_subcommand(
       "import", "Read ETH-layout features into a database's images (one transaction)");
   im->add_option("--database_path", *db, "COLMAP database")->required()->check(CLI::ExistingFile);

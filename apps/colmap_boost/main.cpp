@@ -9,19 +9,21 @@ int main(int argc, char** argv) {
       "COLMAP-style."};
   app.require_subcommand(1);
   app.set_version_flag("--version", std::string(FEATUREBOOSTER_VERSION));
-  add_convert_command(app);
-  add_models_command(app);
-  add_boost_image_command(app);
   add_bench_command(app);
-  add_boost_restore_commands(app);
-  add_match_command(app);
-  add_export_import_commands(app);
-  add_pipeline_command(app);
+  add_boost_command(app);
+  add_boost_image_command(app);
+  add_convert_command(app);
+  add_draw_matches_command(app);
   add_eval_hpatches_command(app);
   add_eval_multiview_command(app);
   add_eval_pairs_command(app);
   add_eval_sfm_command(app);
-  add_draw_matches_command(app);
+  add_export_command(app);
+  add_import_command(app);
+  add_match_command(app);
+  add_models_command(app);
+  add_pipeline_command(app);
+  add_restore_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
