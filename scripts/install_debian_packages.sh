@@ -6,6 +6,9 @@ packages=(
   libeigen3-dev libopencv-dev nlohmann-json3-dev libcli11-dev zlib1g-dev
   libsqlite3-dev libgtest-dev
   colmap
+  # What ../shared/colmap-4.1.1/bin/colmap (COLMAP 4.1.1, tested beside Debian's 3.8) runs on.
+  libopenimageio2.4 libcholmod3 libspqr2 libcxsparse3 libmetis5 libgoogle-glog0v6
+  libboost-program-options1.74.0 libsqlite3-0 libgmp10 libgomp1
   libtorch-dev libopenblas0-pthread
   clang-format clang-tidy
   python3

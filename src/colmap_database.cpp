@@ -3,10 +3,12 @@
 #include <sqlite3.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <charconv>
 #include <cstring>
 #include <filesystem>
 #include <functional>
+#include <optional>
 
 #include "featurebooster/error.hpp"
 #include "output_files.hpp"
@@ -69,6 +71,10 @@ class Statement {
     check(sqlite3_bind_blob64(stmt_, i, size > 0 ? data : "", size, SQLITE_TRANSIENT));
     return *this;
   }
+  Statement& bind_null(int i) {
+    check(sqlite3_bind_null(stmt_, i));
+    return *this;
+  }
   Statement& bind_text(int i, const std::string& s) {
     check(sqlite3_bind_text(stmt_, i, s.c_str(), static_cast<int>(s.size()), SQLITE_TRANSIENT));
     return *this;
@@ -82,6 +88,7 @@ class Statement {
                 ")");
   }
   std::int64_t integer(int col) const { return sqlite3_column_int64(stmt_, col); }
+  bool is_null(int col) const { return sqlite3_column_type(stmt_, col) == SQLITE_NULL; }
   std::string text(int col) const {
     const auto* t = sqlite3_column_text(stmt_, col);
     return t != nullptr ? reinterpret_cast<const char*>(t) : "";
@@ -107,7 +114,36 @@ bool table_exists(sqlite3* db, const std::string& path, const std::string& table
   return s.step();
 }
 
+std::vector<std::string> column_names(sqlite3* db, const std::string& path,
+                                      const std::string& schema, const std::string& table) {
+  Statement s(db, path, "PRAGMA " + schema + ".table_info(" + table + ")");
+  std::vector<std::string> names;
+  while (s.step()) names.push_back(s.text(1));
+  return names;
+}
+
+bool has_column(sqlite3* db, const std::string& path, const std::string& table,
+                const std::string& column) {
+  const std::vector<std::string> names = column_names(db, path, "main", table);
+  return std::find(names.begin(), names.end(), column) != names.end();
+}
+
 }  // namespace
+
+std::string colmap_descriptor_type_name(int type) {
+  switch (type) {
+    case kColmapUndefinedDescriptors:
+      return "UNDEFINED";
+    case kColmapSiftDescriptors:
+      return "SIFT";
+    case kColmapAlikedN16RotDescriptors:
+      return "ALIKED_N16ROT";
+    case kColmapAlikedN32Descriptors:
+      return "ALIKED_N32";
+    default:
+      return "type " + std::to_string(type);
+  }
+}
 
 std::int64_t pair_id(image_t id1, image_t id2) {
   if (id1 > id2) std::swap(id1, id2);
@@ -143,6 +179,7 @@ ColmapDatabase::ColmapDatabase(const std::string& path, Mode mode) : path_(path)
         throw Error("'" + path + "' is not a COLMAP database (no table '" + table + "')");
       }
     }
+    descriptor_types_ = has_column(db_, path_, "descriptors", "type");
   } catch (...) {
     sqlite3_close(db_);
     db_ = nullptr;
@@ -208,15 +245,19 @@ void ColmapDatabase::write_keypoints(image_t image_id, const RowMatrixXf& keypoi
 
 namespace {
 
+// `typed`: the table has a type column (NULL reads as absent).
 DescriptorBlob read_blob(sqlite3* db, const std::string& path, const std::string& table,
-                         image_t image_id) {
-  Statement s(db, path, "SELECT rows, cols, data FROM " + table + " WHERE image_id = ?");
+                         image_t image_id, bool typed) {
+  Statement s(db, path,
+              std::string("SELECT rows, cols, data, ") + (typed ? "type" : "NULL") + " FROM " +
+                  table + " WHERE image_id = ?");
   s.bind(1, image_id);
   DescriptorBlob b;
   if (!s.step()) return b;
   b.rows = s.integer(0);
   b.cols = s.integer(1);
   b.data = s.blob(2);
+  if (!s.is_null(3)) b.type = static_cast<int>(s.integer(3));
   if (!blob_size_fits(b.rows, b.cols, 1, b.data.size())) {
     throw Error(path + ": " + table + " of image " + std::to_string(image_id) + " are malformed (" +
                 std::to_string(b.rows) + " x " + std::to_string(b.cols) + ", " +
@@ -225,23 +266,29 @@ DescriptorBlob read_blob(sqlite3* db, const std::string& path, const std::string
   return b;
 }
 
+// `typed`: the table has a type column, which gets `type` (NULL when empty).
 void write_blob(sqlite3* db, const std::string& path, const std::string& table, image_t image_id,
-                const DescriptorBlob& b) {
-  Statement s(
-      db, path,
-      "INSERT OR REPLACE INTO " + table + " (image_id, rows, cols, data) VALUES (?, ?, ?, ?)");
+                const DescriptorBlob& b, bool typed, std::optional<int> type) {
+  Statement s(db, path,
+              "INSERT OR REPLACE INTO " + table + " (image_id, rows, cols, data" +
+                  (typed ? ", type) VALUES (?, ?, ?, ?, ?)" : ") VALUES (?, ?, ?, ?)"));
   s.bind(1, image_id).bind(2, b.rows).bind(3, b.cols).bind_blob(4, b.data.data(), b.data.size());
+  if (typed && type) s.bind(5, *type);
+  if (typed && !type) s.bind_null(5);
   s.step();
 }
+
+constexpr const char* kOriginals = "featurebooster_original_descriptors";
 
 }  // namespace
 
 DescriptorBlob ColmapDatabase::descriptors(image_t image_id) const {
-  return read_blob(db_, path_, "descriptors", image_id);
+  return read_blob(db_, path_, "descriptors", image_id, descriptor_types_);
 }
 
 void ColmapDatabase::write_descriptors(image_t image_id, const DescriptorBlob& blob) {
-  write_blob(db_, path_, "descriptors", image_id, blob);
+  write_blob(db_, path_, "descriptors", image_id, blob, descriptor_types_,
+             blob.type.value_or(kColmapSiftDescriptors));
 }
 
 DescriptorState ColmapDatabase::descriptor_state() const {
@@ -264,10 +311,11 @@ DescriptorState ColmapDatabase::descriptor_state() const {
 bool ColmapDatabase::is_boosted() const { return descriptor_state().kind != "sift_uint8"; }
 
 void ColmapDatabase::save_original_descriptors(image_t image_id, const DescriptorBlob& blob) {
-  exec(
-      "CREATE TABLE IF NOT EXISTS featurebooster_original_descriptors (image_id INTEGER PRIMARY "
-      "KEY NOT NULL, rows INTEGER NOT NULL, cols INTEGER NOT NULL, data BLOB)");
-  write_blob(db_, path_, "featurebooster_original_descriptors", image_id, blob);
+  // type: descriptors.type, NULL where the database has none.
+  exec(std::string("CREATE TABLE IF NOT EXISTS ") + kOriginals +
+       " (image_id INTEGER PRIMARY KEY NOT NULL, rows INTEGER NOT NULL, cols INTEGER NOT NULL, "
+       "data BLOB, type INTEGER)");
+  write_blob(db_, path_, kOriginals, image_id, blob, true, blob.type);
 }
 
 void ColmapDatabase::set_descriptor_state(const DescriptorState& state) {
@@ -283,20 +331,24 @@ void ColmapDatabase::set_descriptor_state(const DescriptorState& state) {
     s.bind_text(1, key).bind_text(2, value);
     s.step();
   }
+  if (descriptor_types_ && state.kind != "sift_uint8") {
+    exec("UPDATE descriptors SET type = " + std::to_string(kColmapUndefinedDescriptors) +
+         " WHERE image_id IN (SELECT image_id FROM images)");
+  }
 }
 
 std::size_t ColmapDatabase::restore_original_descriptors() {
-  if (!table_exists(db_, path_, "featurebooster_original_descriptors")) {
+  if (!table_exists(db_, path_, kOriginals)) {
     throw Error(path_ + ": holds no original descriptors to restore (not boosted)");
   }
   std::vector<image_t> ids;
   {
-    Statement s(db_, path_, "SELECT image_id FROM featurebooster_original_descriptors");
+    Statement s(db_, path_, std::string("SELECT image_id FROM ") + kOriginals);
     while (s.step()) ids.push_back(s.integer(0));
   }
-  for (image_t id : ids) {
-    write_descriptors(id, read_blob(db_, path_, "featurebooster_original_descriptors", id));
-  }
+  // colmap_boost 0.1.0's table has no type column: it could boost only databases without one.
+  const bool typed = has_column(db_, path_, kOriginals, "type");
+  for (image_t id : ids) write_descriptors(id, read_blob(db_, path_, kOriginals, id, typed));
   drop_project_tables();
   return ids.size();
 }
@@ -340,6 +392,43 @@ MatchList ColmapDatabase::read_matches(image_t id1, image_t id2) const {
   return out;
 }
 
+namespace {
+
+// A 3 x 3 double matrix blob (COLMAP writes them row by row); NULL or empty is absent.
+std::optional<Eigen::Matrix3d> matrix_blob(const std::vector<unsigned char>& data) {
+  if (data.size() != 9 * sizeof(double)) return std::nullopt;
+  Eigen::Matrix<double, 3, 3, Eigen::RowMajor> m;
+  std::memcpy(m.data(), data.data(), data.size());
+  return Eigen::Matrix3d(m);
+}
+
+}  // namespace
+
+std::optional<TwoViewGeometry> ColmapDatabase::read_two_view_geometry(image_t id1,
+                                                                      image_t id2) const {
+  Statement s(
+      db_, path_,
+      "SELECT rows, cols, data, config, F, E, H FROM two_view_geometries WHERE pair_id = ?");
+  s.bind(1, pair_id(id1, id2));
+  if (!s.step()) return std::nullopt;
+  TwoViewGeometry g;
+  g.config = static_cast<int>(s.integer(3));
+  const std::vector<unsigned char> data = s.blob(2);
+  if ((s.integer(0) > 0 && s.integer(1) != 2) || !blob_size_fits(s.integer(0), 2, 4, data.size())) {
+    throw Error(path_ + ": two-view geometry of pair " + std::to_string(pair_id(id1, id2)) +
+                " is malformed");
+  }
+  g.inlier_matches.resize(data.size() / 8);
+  if (!data.empty()) std::memcpy(g.inlier_matches.data(), data.data(), data.size());
+  if (id1 > id2) {
+    for (auto& m : g.inlier_matches) std::swap(m[0], m[1]);
+  }
+  g.F = matrix_blob(s.blob(4));
+  g.E = matrix_blob(s.blob(5));
+  g.H = matrix_blob(s.blob(6));
+  return g;
+}
+
 void ColmapDatabase::delete_matches_and_geometries(image_t id1, image_t id2) {
   for (const char* table : {"matches", "two_view_geometries"}) {
     Statement s(db_, path_, std::string("DELETE FROM ") + table + " WHERE pair_id = ?");
@@ -352,18 +441,6 @@ void ColmapDatabase::clear_matches_and_geometries() {
   exec("DELETE FROM matches");
   exec("DELETE FROM two_view_geometries");
 }
-
-namespace {
-
-std::vector<std::string> column_names(sqlite3* db, const std::string& path,
-                                      const std::string& schema, const std::string& table) {
-  Statement s(db, path, "PRAGMA " + schema + ".table_info(" + table + ")");
-  std::vector<std::string> names;
-  while (s.step()) names.push_back(s.text(1));
-  return names;
-}
-
-}  // namespace
 
 void ColmapDatabase::replace_pairs_from(const std::string& staging_path,
                                         const std::vector<std::pair<image_t, image_t>>& pairs,
@@ -417,6 +494,12 @@ std::string ColmapDatabase::journal_mode() const {
 
 std::int64_t ColmapDatabase::num_matched_pairs() const {
   Statement s(db_, path_, "SELECT COUNT(*) FROM matches WHERE rows > 0");
+  s.step();
+  return s.integer(0);
+}
+
+std::int64_t ColmapDatabase::num_cameras_without_prior_focal_length() const {
+  Statement s(db_, path_, "SELECT COUNT(*) FROM cameras WHERE prior_focal_length = 0");
   s.step();
   return s.integer(0);
 }

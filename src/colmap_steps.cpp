@@ -50,7 +50,19 @@ DescriptorBlob boosted_blob(const RowMatrixXf& out, bool binary) {
 
 // The boosted blob of an image without keypoints: 0 rows of the boosted width.
 DescriptorBlob featureless_blob(const ModelConfig& c) {
-  return {0, c.binary ? c.output_dim / 8 : static_cast<std::int64_t>(c.output_dim) * 4, {}};
+  DescriptorBlob b;
+  b.cols = c.binary ? c.output_dim / 8 : static_cast<std::int64_t>(c.output_dim) * 4;
+  return b;
+}
+
+// COLMAP 4 databases may hold its learned features (ALIKED, float32) or another tool's
+// (UNDEFINED): refused by name rather than misread as SIFT bytes.
+void check_colmap_sift(const DescriptorBlob& blob, const std::string& where) {
+  if (!blob.type || *blob.type == kColmapSiftDescriptors) return;
+  throw Error(where + ": descriptors of type " + colmap_descriptor_type_name(*blob.type) +
+              " (COLMAP's descriptors.type " + std::to_string(*blob.type) +
+              "), not COLMAP SIFT (0); colmap_boost boosts and matches SIFT only (extract with "
+              "--FeatureExtraction.type SIFT)");
 }
 
 struct ImageJob {
@@ -81,6 +93,7 @@ void boost_in_place(const std::string& path, const BoostDatabaseOptions& o, cons
           images[i], db.keypoints(images[i].image_id), db.descriptors(images[i].image_id), {}};
       const bool featureless = job.original.rows == 0 && job.keypoints.rows() == 0;
       if (featureless && job.original.cols == 0) continue;  // no descriptors row at all
+      check_colmap_sift(job.original, "image '" + job.image.name + "'");
       if (!featureless &&
           (job.original.cols != c.descriptor_dim || job.original.rows != job.keypoints.rows())) {
         throw Error("image '" + job.image.name + "': " + std::to_string(job.keypoints.rows()) +
@@ -165,6 +178,7 @@ MatchableDescriptors decode_descriptors(const DescriptorBlob& blob, const Descri
                  "says it holds " + want + " (" + state.kind +
                  (state.model.empty() ? "" : ", " + state.model) + ")");
   };
+  if (state.kind == "sift_uint8") check_colmap_sift(blob, where);
   if (state.kind == "binary") {
     d.binary = true;
     if (blob.rows == 0) {  // featureless (also as earlier versions left them: 0 x 128)

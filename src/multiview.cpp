@@ -3,8 +3,10 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <utility>
 
 #include "featurebooster/error.hpp"
+#include "featurebooster/geometry.hpp"
 #include "featurebooster/matcher.hpp"
 
 namespace featurebooster {
@@ -52,13 +54,13 @@ struct Mapped {
 };
 
 std::vector<Mapped> map_keypoints(const PinholeCamera& from, const RowMatrixXf& keypoints,
-                                  const DepthSamples& from_depth, const PinholeCamera& to,
-                                  const DepthSamples& to_depth, double tolerance) {
+                                  const DepthLookup& from_depth, const PinholeCamera& to,
+                                  const DepthLookup& to_depth, double tolerance) {
   std::vector<Mapped> out(static_cast<std::size_t>(keypoints.rows()));
   for (Eigen::Index i = 0; i < keypoints.rows(); ++i) {
     Mapped& m = out[static_cast<std::size_t>(i)];
     const Eigen::Vector2d p = pixel_of(keypoints, i);
-    const std::optional<double> depth = from_depth.at(p.x(), p.y());
+    const std::optional<double> depth = from_depth(p.x(), p.y());
     if (!depth) continue;
     const Projection q = project(to, unproject(from, p, *depth));
     if (q.depth <= 0) {  // behind the other camera: no correspondence there
@@ -67,7 +69,7 @@ std::vector<Mapped> map_keypoints(const PinholeCamera& from, const RowMatrixXf& 
       continue;
     }
     m.pixel = q.pixel;
-    const std::optional<double> there = to_depth.at(q.pixel.x(), q.pixel.y());
+    const std::optional<double> there = to_depth(q.pixel.x(), q.pixel.y());
     if (!there) {
       m.state = Mapped::State::kUnconfirmed;
     } else {
@@ -146,7 +148,8 @@ std::optional<double> DepthSamples::at(double x, double y) const {
   const double r = lookup_.radius_px;
   const int cx = static_cast<int>(std::floor(x / r));
   const int cy = static_cast<int>(std::floor(y / r));
-  std::vector<double> near;
+  thread_local std::vector<double> near;  // reused: labelling looks up every keypoint
+  near.clear();
   for (int yy = std::max(0, cy - 1); yy <= std::min(rows_ - 1, cy + 1); ++yy) {
     for (int xx = std::max(0, cx - 1); xx <= std::min(columns_ - 1, cx + 1); ++xx) {
       for (const Sample& s :
@@ -161,6 +164,33 @@ std::optional<double> DepthSamples::at(double x, double y) const {
   const double median = near[near.size() / 2];
   if ((near.back() - near.front()) > lookup_.max_spread * median) return std::nullopt;
   return median;
+}
+
+DepthMap::DepthMap(int width, int height, std::vector<float> depth, double max_step)
+    : width_(width), height_(height), depth_(std::move(depth)), max_step_(max_step) {
+  if (width <= 0 || height <= 0 ||
+      depth_.size() != static_cast<std::size_t>(width) * static_cast<std::size_t>(height)) {
+    throw Error("a depth map needs width x height values");
+  }
+}
+
+std::optional<double> DepthMap::at(double x, double y) const {
+  const double fx = std::floor(x);
+  const double fy = std::floor(y);
+  if (!(fx >= 0.0 && fy >= 0.0 && fx + 1 < width_ && fy + 1 < height_)) return std::nullopt;
+  const auto i = static_cast<std::size_t>(fy) * static_cast<std::size_t>(width_) +
+                 static_cast<std::size_t>(fx);
+  const std::size_t w = static_cast<std::size_t>(width_);
+  const double d00 = depth_[i];
+  const double d01 = depth_[i + 1];
+  const double d10 = depth_[i + w];
+  const double d11 = depth_[i + w + 1];
+  const double low = std::min({d00, d01, d10, d11});
+  const double high = std::max({d00, d01, d10, d11});
+  if (!(low > 0.0) || high - low > max_step_ * low) return std::nullopt;
+  const double ax = x - fx;
+  const double ay = y - fy;
+  return (1 - ay) * ((1 - ax) * d00 + ax * d01) + ay * ((1 - ax) * d10 + ax * d11);
 }
 
 std::vector<DepthSamples> triangulate_depths(const std::vector<PinholeCamera>& cameras,
@@ -207,11 +237,30 @@ std::vector<DepthSamples> triangulate_depths(const std::vector<PinholeCamera>& c
   return depths;
 }
 
+std::vector<DepthSamples> triangulate_colmap_sift(const std::vector<PinholeCamera>& cameras,
+                                                  const std::vector<RowMatrixXf>& keypoints,
+                                                  const std::vector<RowMatrixXu8>& descriptors,
+                                                  const TriangulationOptions& options) {
+  std::vector<RowMatrixXf> pixels, floats;
+  for (const RowMatrixXf& k : keypoints) pixels.emplace_back(k.leftCols(2).array() - 0.5F);
+  for (const RowMatrixXu8& d : descriptors) floats.push_back(sift_from_uint8(d));
+  return triangulate_depths(cameras, pixels, floats, options);
+}
+
 Eigen::MatrixXi multiview_labels(const PinholeCamera& first_camera, const RowMatrixXf& first,
                                  const DepthSamples& first_depth,
                                  const PinholeCamera& second_camera, const RowMatrixXf& second,
                                  const DepthSamples& second_depth, const LabelOptions& o,
                                  std::vector<bool>* first_known) {
+  return multiview_labels(
+      first_camera, first, [&](double x, double y) { return first_depth.at(x, y); }, second_camera,
+      second, [&](double x, double y) { return second_depth.at(x, y); }, o, first_known);
+}
+
+Eigen::MatrixXi multiview_labels(const PinholeCamera& first_camera, const RowMatrixXf& first,
+                                 const DepthLookup& first_depth, const PinholeCamera& second_camera,
+                                 const RowMatrixXf& second, const DepthLookup& second_depth,
+                                 const LabelOptions& o, std::vector<bool>* first_known) {
   if (!(o.positive_px > 0.0) || o.negative_px < o.positive_px) {
     throw Error("labels need 0 < positive_px <= negative_px");
   }

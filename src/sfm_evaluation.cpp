@@ -161,6 +161,20 @@ PinholeCamera read_strecha_camera(const std::string& file) {
   return camera;
 }
 
+void write_strecha_camera(const std::string& file, const PinholeCamera& camera) {
+  const std::string part = file + ".part";
+  {
+    std::ofstream out(part);
+    out.precision(17);
+    out << camera.intrinsics << "\n0 0 0\n"
+        << camera.pose.rotation.transpose() << '\n'
+        << camera.pose.centre.transpose() << '\n'
+        << camera.width << ' ' << camera.height << '\n';
+    if (!out) throw Error("cannot write '" + part + "'");
+  }
+  fs::rename(part, file);
+}
+
 std::vector<CameraPose> read_colmap_poses(const std::string& model_path) {
   const fs::path dir(model_path);
   if (fs::exists(dir / "images.bin")) return read_images_bin((dir / "images.bin").string());

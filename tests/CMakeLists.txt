@@ -84,6 +84,12 @@ if(TARGET featurebooster_train)
             -DSCENES=${PROJECT_SOURCE_DIR}/../shared/data/multiview-gt
             -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/tmp/trainer_multiview
             -P ${CMAKE_CURRENT_SOURCE_DIR}/run_trainer_multiview_test.cmake)
+  # Rendered scenes (--rendered_scenes) on ORB: rendered once, trained on, refused when changed.
+  add_test(NAME Trainer.RenderedScenes
+    COMMAND ${CMAKE_COMMAND} -DTRAIN=$<TARGET_FILE:featurebooster_train>
+            -DIMAGES=${PROJECT_SOURCE_DIR}/examples/scene
+            -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/tmp/trainer_rendered
+            -P ${CMAKE_CURRENT_SOURCE_DIR}/run_trainer_rendered_test.cmake)
 endif()
 
 foreach(name IN ITEMS test_kernels test_linear_aft)
@@ -106,3 +112,25 @@ if(Python3_Interpreter_FOUND)
     COMMAND ${Python3_EXECUTABLE} scripts/results_tables.py --check docs/evaluation.md
     WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 endif()
+
+# The trainer's rendered scenes (no LibTorch needed).
+add_executable(test_scene_renderer test_scene_renderer.cpp)
+target_link_libraries(test_scene_renderer PRIVATE featurebooster_test_support
+                      featurebooster_scene_renderer GTest::gtest_main featurebooster_warnings)
+gtest_discover_tests(test_scene_renderer DISCOVERY_TIMEOUT 60)
+
+# COLMAP's versions (apps/colmap_boost/colmap_version.hpp): the fixture spells options for each
+# binary it runs, and test_colmap_versions checks the mapping and the detection.
+target_include_directories(featurebooster_test_support PUBLIC "${PROJECT_SOURCE_DIR}/apps/colmap_boost")
+target_link_libraries(featurebooster_test_support PUBLIC featurebooster_colmap_runner SQLite::SQLite3)
+add_executable(test_colmap_versions test_colmap_versions.cpp)
+target_link_libraries(test_colmap_versions PRIVATE featurebooster_test_support GTest::gtest_main
+                      SQLite::SQLite3 featurebooster_warnings)
+add_dependencies(test_colmap_versions colmap_boost)
+gtest_discover_tests(test_colmap_versions DISCOVERY_TIMEOUT 60)
+# Every database layout from COLMAP 3.8 to 4.1, written from each release's schema.
+add_executable(test_colmap_schemas test_colmap_schemas.cpp)
+target_link_libraries(test_colmap_schemas PRIVATE featurebooster_test_support GTest::gtest_main
+                      SQLite::SQLite3 featurebooster_warnings)
+add_dependencies(test_colmap_schemas colmap_boost)
+gtest_discover_tests(test_colmap_schemas DISCOVERY_TIMEOUT 60)

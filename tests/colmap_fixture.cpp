@@ -1,10 +1,13 @@
 #include "colmap_fixture.hpp"
 
+#include <sqlite3.h>
 #include <unistd.h>
 
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <map>
+#include <mutex>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -31,9 +34,47 @@ std::string shared_fixture_dir(const std::string& name,
   return final_dir.string();
 }
 
-bool colmap_available() {
-  static const bool available = run_command("QT_QPA_PLATFORM=offscreen colmap help").status == 0;
-  return available;
+bool colmap_available() { return colmap_runs("colmap"); }
+
+std::vector<ColmapBinary> colmap_binaries() {
+  return {{"colmap_on_path", "colmap"},
+          {"colmap_4_1_1", shared_dir() + "/colmap-4.1.1/bin/colmap"}};
+}
+
+void PrintTo(const ColmapBinary& binary, std::ostream* out) {
+  *out << binary.label << " (" << binary.path << ")";
+}
+
+std::string colmap_binary_label(const ::testing::TestParamInfo<ColmapBinary>& info) {
+  return info.param.label;
+}
+
+namespace {
+
+std::string help_of(const std::string& binary) {
+  static std::mutex mutex;
+  static std::map<std::string, std::string> known;
+  const std::lock_guard<std::mutex> lock(mutex);
+  if (known.count(binary) == 0) {
+    const CommandResult r = run_command("QT_QPA_PLATFORM=offscreen " + binary + " help");
+    known[binary] = r.status == 0 ? r.output : "";
+  }
+  return known[binary];
+}
+
+}  // namespace
+
+bool colmap_runs(const std::string& binary) { return !help_of(binary).empty(); }
+
+ColmapDialect colmap_dialect_of(const std::string& binary) {
+  return ColmapDialect::from_help(help_of(binary));
+}
+
+CommandResult run_colmap_binary(const std::string& binary, const std::string& verb,
+                                const std::vector<std::string>& args) {
+  std::string command = "QT_QPA_PLATFORM=offscreen " + binary + " " + verb;
+  for (const std::string& a : colmap_dialect_of(binary).translate(args)) command += " " + a;
+  return run_command(command);
 }
 
 std::string synthetic_image_dir() {
@@ -55,28 +96,58 @@ std::string synthetic_image_dir() {
   return dir;
 }
 
-std::string fresh_sift_database(const std::string& path) {
-  static const std::string master =
+namespace {
+
+// One database per image folder and COLMAP binary, made once and copied to `path`.
+std::string fresh_database(const std::string& name, const std::string& image_dir,
+                           const std::string& path, const std::string& binary) {
+  const ColmapDialect dialect = colmap_dialect_of(binary);
+  const std::string version = dialect.version() ? to_string(*dialect.version()) : "unknown";
+  const std::string master =
       shared_fixture_dir(
-          "sift_master",
-          [](const std::string& d) {
-            const auto r =
-                run_command("QT_QPA_PLATFORM=offscreen colmap feature_extractor --database_path " +
-                            d + "/database.db --image_path " + synthetic_image_dir() +
-                            " --SiftExtraction.use_gpu 0 --SiftExtraction.num_threads 2");
-            if (r.status != 0) throw fb::Error("colmap feature_extractor failed: " + r.output);
+          name + "-colmap-" + version,
+          [&](const std::string& d) {
+            const auto r = run_colmap_binary(
+                binary, "feature_extractor",
+                {"--database_path", d + "/database.db", "--image_path", image_dir,
+                 "--SiftExtraction.use_gpu", "0", "--SiftExtraction.num_threads", "2"});
+            if (r.status != 0) {
+              throw fb::Error("colmap feature_extractor failed: " + r.output);
+            }
           }) +
       "/database.db";
   fs::copy_file(master, path, fs::copy_options::overwrite_existing);
   return path;
 }
 
+}  // namespace
+
+std::string fresh_sift_database(const std::string& path, const std::string& binary) {
+  return fresh_database("sift_master", synthetic_image_dir(), path, binary);
+}
+
+std::string fresh_scene_database(const std::string& path, const std::string& binary) {
+  return fresh_database("scene_master", FEATUREBOOSTER_SOURCE_DIR "/examples/scene", path, binary);
+}
+
 std::string self_made_sift_model(const std::string& dir, const std::string& base) {
   fb::ModelConfig c = fb::registry_model(base);
   c.attentional_layers = 2;
-  const std::string path = dir + "/" + base + "-test.safetensors";
+  std::string path = dir + "/" + base + "-test.safetensors";
   fb::save_model(path, c, fb::random_weights(c, 11));
   return path;
+}
+
+void exec_sql(const std::string& db_path, const std::string& sql) {
+  sqlite3* h = nullptr;
+  char* message = nullptr;
+  const bool ok = sqlite3_open(db_path.c_str(), &h) == SQLITE_OK &&
+                  sqlite3_exec(h, sql.c_str(), nullptr, nullptr, &message) == SQLITE_OK;
+  if (!ok)
+    ADD_FAILURE() << db_path << ": " << (message != nullptr ? message : "cannot open") << " in "
+                  << sql;
+  sqlite3_free(message);
+  sqlite3_close(h);
 }
 
 std::map<fb::image_t, fb::DescriptorBlob> all_descriptors(const std::string& db_path) {

@@ -8,15 +8,7 @@ endif()
 file(REMOVE_RECURSE "${WORK_DIR}")
 set(common --image_path ${IMAGES} --model_config ORB+Boost-B --batch_size 2 --warmup 1
            --max_num_features 500 --num_threads 1 --seed 5)
-function(run_trainer expect_rc)
-  execute_process(COMMAND ${TRAIN} ${common} ${ARGN}
-                  RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE out)
-  message(STATUS "${out}")
-  if(NOT rc EQUAL expect_rc)
-    message(FATAL_ERROR "trainer exited with ${rc}, expected ${expect_rc}")
-  endif()
-  set(output "${out}" PARENT_SCOPE)
-endfunction()
+include(${CMAKE_CURRENT_LIST_DIR}/trainer_test_functions.cmake)
 
 run_trainer(0 --work_path ${WORK_DIR}/a --multiview_path ${SCENES}/castle-P30 --multiview_holdout 8
             --multiview_scale 0.2 --multiview_fraction 1 --steps 2 --validate_every 2

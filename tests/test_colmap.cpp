@@ -1,9 +1,11 @@
 // colmap_boost inside a real COLMAP workflow: databases written by the real colmap binary.
 #include <sqlite3.h>
 
+#include <algorithm>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <regex>
 
 #include "colmap_fixture.hpp"
 #include "featurebooster/colmap_steps.hpp"
@@ -15,16 +17,17 @@ namespace fs = std::filesystem;
 
 namespace {
 
+// Bytes and, where the schema has it, COLMAP 4's descriptors.type.
 bool same_blob(const fb::DescriptorBlob& a, const fb::DescriptorBlob& b) {
-  return a.rows == b.rows && a.cols == b.cols && a.data == b.data;
+  return a.rows == b.rows && a.cols == b.cols && a.data == b.data && a.type == b.type;
 }
 
 fbtest::CommandResult colmap_boost(const std::string& args) {
   return fbtest::run_command(fbtest::colmap_boost_path() + " " + args);
 }
 
-fbtest::CommandResult colmap(const std::string& args) {
-  return fbtest::run_command("QT_QPA_PLATFORM=offscreen colmap " + args);
+fbtest::CommandResult colmap(const std::string& binary, const std::string& args) {
+  return fbtest::run_command("QT_QPA_PLATFORM=offscreen " + binary + " " + args);
 }
 
 fb::RowMatrixXu8 as_u8(const fb::DescriptorBlob& b) {
@@ -66,22 +69,43 @@ void expect_boosted_like_direct_call(const std::string& db_path,
   }
 }
 
-class Colmap : public ::testing::Test {
+// A fresh folder named after the running test (with its binary): ctest runs them in parallel.
+std::string test_dir() {
+  std::string name = ::testing::UnitTest::GetInstance()->current_test_info()->name();
+  std::replace(name.begin(), name.end(), '/', '-');
+  return fbtest::temp_dir(name);
+}
+
+// Every test runs on a database from each COLMAP binary (fbtest::colmap_binaries()).
+class Colmap : public ::testing::TestWithParam<fbtest::ColmapBinary> {
  protected:
   void SetUp() override {
-    if (!fbtest::colmap_available()) GTEST_SKIP() << "colmap is not installed here";
-    dir_ = fbtest::temp_dir(::testing::UnitTest::GetInstance()->current_test_info()->name());
-    db_ = fbtest::fresh_sift_database(dir_ + "/database.db");
+    FB_REQUIRE_COLMAP_BINARY(GetParam());
+    dir_ = test_dir();
+    db_ = fbtest::fresh_sift_database(dir_ + "/database.db", binary());
     original_ = fbtest::all_descriptors(db_);
+    typed_ = fb::ColmapDatabase(db_, fb::ColmapDatabase::Mode::kReadOnly).has_descriptor_types();
+  }
+  const std::string& binary() const { return GetParam().path; }
+  std::string colmap_path() const { return " --colmap_path " + binary(); }
+  // Every image's descriptors.type, where the schema has the column, is `type`.
+  void expect_types(const std::string& db, int type) const {
+    for (const auto& [id, blob] : fbtest::all_descriptors(db)) {
+      EXPECT_EQ(blob.type.has_value(), typed_) << id;
+      if (typed_) {
+        EXPECT_EQ(*blob.type, type) << id;
+      }
+    }
   }
   std::string dir_;
   std::string db_;
   std::map<fb::image_t, fb::DescriptorBlob> original_;
+  bool typed_ = false;
 };
 
 }  // namespace
 
-TEST_F(Colmap, BoostWritesWhatTheLibraryComputesAndRestoreBringsBackTheBytes) {
+TEST_P(Colmap, BoostWritesWhatTheLibraryComputesAndRestoreBringsBackTheBytes) {
   for (const std::string& base : {std::string("SIFT+Boost-F"), std::string("SIFT+Boost-B")}) {
     SCOPED_TRACE(base);
     const std::string model = fbtest::self_made_sift_model(dir_, base);
@@ -92,6 +116,8 @@ TEST_F(Colmap, BoostWritesWhatTheLibraryComputesAndRestoreBringsBackTheBytes) {
     const fb::ColmapDatabase db(db_, fb::ColmapDatabase::Mode::kReadOnly);
     EXPECT_EQ(db.descriptor_state().kind, base == "SIFT+Boost-F" ? "float32" : "binary");
     EXPECT_EQ(db.descriptor_state().model, base);
+    // COLMAP 4's own matchers must refuse the boosted rows rather than read them as SIFT.
+    expect_types(db_, fb::kColmapUndefinedDescriptors);
 
     const auto again = colmap_boost("boost --database_path " + db_ + " --model " + model);
     EXPECT_NE(again.status, 0);
@@ -100,12 +126,13 @@ TEST_F(Colmap, BoostWritesWhatTheLibraryComputesAndRestoreBringsBackTheBytes) {
     ASSERT_EQ(colmap_boost("restore --database_path " + db_).status, 0);
     const auto restored = fbtest::all_descriptors(db_);
     for (const auto& [id, blob] : original_) EXPECT_TRUE(same_blob(restored.at(id), blob)) << id;
+    expect_types(db_, fb::kColmapSiftDescriptors);
     EXPECT_EQ(
         count_rows(db_, "SELECT COUNT(*) FROM sqlite_master WHERE name LIKE 'featurebooster%'"), 0);
   }
 }
 
-TEST_F(Colmap, OfficialCheckpointBoostsTheDatabaseLikeTheLibrary) {
+TEST_P(Colmap, OfficialCheckpointBoostsTheDatabaseLikeTheLibrary) {
   FB_REQUIRE_SHARED("weights/featurebooster-official/SIFT+Boost-F.pth");
   const std::string model =
       fbtest::shared_dir() + "/weights/featurebooster-official/SIFT+Boost-F.pth";
@@ -113,7 +140,7 @@ TEST_F(Colmap, OfficialCheckpointBoostsTheDatabaseLikeTheLibrary) {
   expect_boosted_like_direct_call(db_, original_, fb::Booster::load(model));
 }
 
-TEST_F(Colmap, OutputDatabaseLeavesTheInputUntouched) {
+TEST_P(Colmap, OutputDatabaseLeavesTheInputUntouched) {
   const std::string before = fbtest::read_bytes(db_);
   const std::string out = dir_ + "/boosted.db";
   const std::string model = fbtest::self_made_sift_model(dir_, "SIFT+Boost-B");
@@ -128,7 +155,7 @@ TEST_F(Colmap, OutputDatabaseLeavesTheInputUntouched) {
   EXPECT_NE(exists.status, 0);
 }
 
-TEST_F(Colmap, FailureHalfwayLeavesTheDatabaseAsItWas) {
+TEST_P(Colmap, FailureHalfwayLeavesTheDatabaseAsItWas) {
   fb::BoostDatabaseOptions o;
   o.database_path = db_;
   o.model = fbtest::self_made_sift_model(dir_, "SIFT+Boost-F");
@@ -145,10 +172,10 @@ TEST_F(Colmap, FailureHalfwayLeavesTheDatabaseAsItWas) {
   EXPECT_FALSE(fs::exists(o.output_database_path + ".tmp-featurebooster"));
 }
 
-TEST_F(Colmap, KilledBoostLeavesTheDatabaseWholeEitherWay) {
+TEST_P(Colmap, KilledBoostLeavesTheDatabaseWholeEitherWay) {
   const std::string model = fbtest::self_made_sift_model(dir_, "SIFT+Boost-F");
   for (const char* delay : {"0.05", "0.15", "0.3", "0.6"}) {
-    const std::string db = fbtest::fresh_sift_database(dir_ + "/kill.db");
+    const std::string db = fbtest::fresh_sift_database(dir_ + "/kill.db", binary());
     fbtest::run_command("timeout -s KILL " + std::string(delay) + " " +
                         fbtest::colmap_boost_path() + " boost --num_threads 1 --database_path " +
                         db + " --model " + model);
@@ -164,31 +191,75 @@ TEST_F(Colmap, KilledBoostLeavesTheDatabaseWholeEitherWay) {
   }
 }
 
-TEST_F(Colmap, NewerSchemasAreReadAndPreserved) {
-  sqlite3* h = nullptr;
-  ASSERT_EQ(sqlite3_open(db_.c_str(), &h), SQLITE_OK);
-  ASSERT_EQ(sqlite3_exec(h,
-                         "CREATE TABLE frames (frame_id INTEGER PRIMARY KEY, rig_id INTEGER);"
-                         "INSERT INTO frames VALUES (7, 1);"
-                         "ALTER TABLE images ADD COLUMN frame_id INTEGER DEFAULT 7;"
-                         "ALTER TABLE descriptors ADD COLUMN type INTEGER DEFAULT 3;",
-                         nullptr, nullptr, nullptr),
-            SQLITE_OK);
-  sqlite3_close(h);
+TEST_P(Colmap, NewerSchemasAreReadAndPreserved) {
+  // Tables and columns a later COLMAP may add, beside those of the binary's own schema.
+  fbtest::exec_sql(db_,
+                   "CREATE TABLE future_table (id INTEGER PRIMARY KEY, value INTEGER);"
+                   "INSERT INTO future_table VALUES (7, 1);"
+                   "ALTER TABLE images ADD COLUMN future_id INTEGER DEFAULT 7;"
+                   "ALTER TABLE descriptors ADD COLUMN future_flag INTEGER DEFAULT 3;");
   const std::string model = fbtest::self_made_sift_model(dir_, "SIFT+Boost-B");
   ASSERT_EQ(colmap_boost("boost --database_path " + db_ + " --model " + model).status, 0);
   ASSERT_EQ(colmap_boost("restore --database_path " + db_).status, 0);
-  EXPECT_EQ(count_rows(db_, "SELECT COUNT(*) FROM frames WHERE rig_id = 1"), 1);
-  EXPECT_EQ(count_rows(db_, "SELECT COUNT(*) FROM images WHERE frame_id = 7"), 4);
-  EXPECT_EQ(count_rows(db_, "SELECT COUNT(*) FROM descriptors WHERE type = 3"), 4);
+  EXPECT_EQ(count_rows(db_, "SELECT COUNT(*) FROM future_table WHERE value = 1"), 1);
+  EXPECT_EQ(count_rows(db_, "SELECT COUNT(*) FROM images WHERE future_id = 7"), 4);
+  EXPECT_EQ(count_rows(db_, "SELECT COUNT(*) FROM descriptors WHERE future_flag = 3"), 4);
+  const auto restored = fbtest::all_descriptors(db_);
+  for (const auto& [id, blob] : original_) EXPECT_TRUE(same_blob(restored.at(id), blob)) << id;
 }
 
-TEST_F(Colmap, BoostedDatabaseStillOpensInColmapTools) {
+// colmap_boost 0.1.0 kept the originals without a type column (it boosted only databases
+// without descriptors.type): restore still puts them back.
+TEST_P(Colmap, ADatabaseBoostedByTheFirstReleaseIsRestored) {
   const std::string model = fbtest::self_made_sift_model(dir_, "SIFT+Boost-F");
   ASSERT_EQ(colmap_boost("boost --database_path " + db_ + " --model " + model).status, 0);
-  ASSERT_EQ(colmap("database_creator --database_path " + dir_ + "/empty.db").status, 0);
-  const auto merged = colmap("database_merger --database_path1 " + db_ + " --database_path2 " +
-                             dir_ + "/empty.db --merged_database_path " + dir_ + "/merged.db");
+  fbtest::exec_sql(db_, "ALTER TABLE featurebooster_original_descriptors DROP COLUMN type");
+  ASSERT_EQ(colmap_boost("restore --database_path " + db_).status, 0);
+  const auto restored = fbtest::all_descriptors(db_);
+  for (const auto& [id, blob] : original_) {
+    EXPECT_EQ(restored.at(id).data, blob.data) << id;
+    EXPECT_EQ(restored.at(id).type, blob.type) << id;  // SIFT where the column exists
+  }
+}
+
+// A COLMAP 3.8 database that COLMAP 4 opened gains descriptors.type (NOT NULL DEFAULT 0).
+void add_type_column_as_colmap4_does(const std::string& db) {
+  if (!fb::ColmapDatabase(db, fb::ColmapDatabase::Mode::kReadOnly).has_descriptor_types()) {
+    fbtest::exec_sql(db, "ALTER TABLE descriptors ADD COLUMN type INTEGER NOT NULL DEFAULT 0");
+  }
+}
+
+TEST_P(Colmap, NonSiftDescriptorsAreRefusedByName) {
+  add_type_column_as_colmap4_does(db_);
+  const std::string model = fbtest::self_made_sift_model(dir_, "SIFT+Boost-F");
+  // COLMAP 4's learned features (ALIKED) on one image.
+  fbtest::exec_sql(
+      db_, "UPDATE descriptors SET type = " + std::to_string(fb::kColmapAlikedN16RotDescriptors) +
+               " WHERE image_id = 2");
+  const std::string aliked = fbtest::read_bytes(db_);
+  for (const std::string& verb : {"boost --model " + model, std::string("match --verify 0")}) {
+    const auto r = colmap_boost(verb + " --database_path " + db_);
+    EXPECT_NE(r.status, 0) << verb;
+    EXPECT_TRUE(fbtest::contains(r.output, "ALIKED_N16ROT")) << verb;
+    EXPECT_TRUE(fbtest::contains(r.output, "SIFT only")) << verb;
+    EXPECT_EQ(fbtest::read_bytes(db_), aliked) << verb;  // nothing written
+  }
+  // Float32 rows (512 bytes) another tool left UNDEFINED, without our state table.
+  fbtest::exec_sql(db_,
+                   "UPDATE descriptors SET type = -1, rows = rows / 4, cols = 512, "
+                   "data = substr(data, 1, (rows / 4) * 512) WHERE image_id = 2");
+  const auto r = colmap_boost("boost --model " + model + " --database_path " + db_);
+  EXPECT_NE(r.status, 0);
+  EXPECT_TRUE(fbtest::contains(r.output, "UNDEFINED"));
+}
+
+TEST_P(Colmap, BoostedDatabaseStillOpensInColmapTools) {
+  const std::string model = fbtest::self_made_sift_model(dir_, "SIFT+Boost-F");
+  ASSERT_EQ(colmap_boost("boost --database_path " + db_ + " --model " + model).status, 0);
+  ASSERT_EQ(colmap(binary(), "database_creator --database_path " + dir_ + "/empty.db").status, 0);
+  const auto merged =
+      colmap(binary(), "database_merger --database_path1 " + db_ + " --database_path2 " + dir_ +
+                           "/empty.db --merged_database_path " + dir_ + "/merged.db");
   ASSERT_EQ(merged.status, 0) << merged.output;
   const auto after = fbtest::all_descriptors(dir_ + "/merged.db");
   EXPECT_EQ(after.size(), 4U);
@@ -228,13 +299,20 @@ fb::MatchList reference_matches(const fb::RowMatrixXf& a, const fb::RowMatrixXf&
 
 }  // namespace
 
-TEST_F(Colmap, MatchWritesPairIdsAndTheRatioTestResultThenColmapVerifies) {
-  const auto r = colmap_boost("match --database_path " + db_ + " --max_ratio 0.8 --cross_check 1");
+TEST_P(Colmap, MatchWritesPairIdsAndTheRatioTestResultThenColmapVerifies) {
+  const auto r = colmap_boost("match --database_path " + db_ + " --max_ratio 0.8 --cross_check 1" +
+                              colmap_path());
   ASSERT_EQ(r.status, 0) << r.output;
   EXPECT_NE(r.output.find("pairs/s"), std::string::npos);
+  // The binary's own verification: geometric_verifier from COLMAP 3.13 on.
+  EXPECT_TRUE(
+      fbtest::contains(r.output, fbtest::colmap_dialect_of(binary()).has_geometric_verifier()
+                                     ? "verified with colmap geometric_verifier"
+                                     : "verified with colmap matches_importer"));
   const fb::ColmapDatabase db(db_, fb::ColmapDatabase::Mode::kReadOnly);
   const auto images = db.images();
   EXPECT_EQ(count_rows(db_, "SELECT COUNT(*) FROM matches"), 6);
+  int verified = 0;
   for (std::size_t i = 0; i < images.size(); ++i) {
     for (std::size_t j = i + 1; j < images.size(); ++j) {
       const auto id1 = images[i].image_id;
@@ -250,13 +328,26 @@ TEST_F(Colmap, MatchWritesPairIdsAndTheRatioTestResultThenColmapVerifies) {
         EXPECT_LT(m[0], d1.rows());
         EXPECT_LT(m[1], d2.rows());
       }
+      // COLMAP's inliers are some of our matches, read the same from either side.
+      const auto geometry = db.read_two_view_geometry(id1, id2);
+      if (!geometry || geometry->inlier_matches.empty()) continue;
+      ++verified;
+      for (const auto& m : geometry->inlier_matches) {
+        EXPECT_NE(std::find(got.begin(), got.end(), m), got.end());
+      }
+      const auto reversed = db.read_two_view_geometry(id2, id1);
+      ASSERT_EQ(reversed->inlier_matches.size(), geometry->inlier_matches.size());
+      if (!geometry->inlier_matches.empty()) {
+        EXPECT_EQ(reversed->inlier_matches[0][0], geometry->inlier_matches[0][1]);
+      }
     }
   }
   // COLMAP's verification found geometry for the warped views (a plane: homographies).
   EXPECT_GE(db.inlier_statistics().first, 3);
+  EXPECT_EQ(verified, db.inlier_statistics().first);
 }
 
-TEST_F(Colmap, BinaryMatchingUsesTheHammingDistanceTest) {
+TEST_P(Colmap, BinaryMatchingUsesTheHammingDistanceTest) {
   const std::string model = fbtest::self_made_sift_model(dir_, "SIFT+Boost-B");
   ASSERT_EQ(colmap_boost("boost --database_path " + db_ + " --model " + model).status, 0);
   const auto r = colmap_boost("match --database_path " + db_ +
@@ -288,7 +379,7 @@ TEST_F(Colmap, BinaryMatchingUsesTheHammingDistanceTest) {
   }
 }
 
-TEST_F(Colmap, PairsListMatchesOnlyThosePairs) {
+TEST_P(Colmap, PairsListMatchesOnlyThosePairs) {
   const std::string list = dir_ + "/pairs.txt";
   std::ofstream(list) << "view1.png view3.png\n\nview2.png view4.png\n";
   const auto r = colmap_boost("match --database_path " + db_ +
@@ -302,7 +393,7 @@ TEST_F(Colmap, PairsListMatchesOnlyThosePairs) {
   EXPECT_NE(bad.output.find("nosuch.png"), std::string::npos);
 }
 
-TEST_F(Colmap, EthExportImportRoundTrip) {
+TEST_P(Colmap, EthExportImportRoundTrip) {
   const std::string model = fbtest::self_made_sift_model(dir_, "SIFT+Boost-B");
   const std::string boosted = dir_ + "/boosted.db";
   ASSERT_EQ(colmap_boost("boost --database_path " + db_ + " --model " + model +
@@ -317,7 +408,7 @@ TEST_F(Colmap, EthExportImportRoundTrip) {
     const fb::RowMatrixXf d = fb::read_feature_matrix(out + "/descriptors/view1.png.bin");
     EXPECT_EQ(k.cols(), 4);
     EXPECT_EQ(d.cols(), source == boosted ? 256 : 128);
-    const std::string target = fbtest::fresh_sift_database(dir_ + "/target.db");
+    const std::string target = fbtest::fresh_sift_database(dir_ + "/target.db", binary());
     const auto r = colmap_boost("import --database_path " + target + " --input_path " + out);
     ASSERT_EQ(r.status, 0) << r.output;
     const auto want = fbtest::all_descriptors(source);
@@ -329,7 +420,7 @@ TEST_F(Colmap, EthExportImportRoundTrip) {
   }
 }
 
-TEST_F(Colmap, BadInputsAreRefused) {
+TEST_P(Colmap, BadInputsAreRefused) {
   fbtest::write_bytes(dir_ + "/not.db", "hello");
   EXPECT_NE(colmap_boost("boost --database_path " + dir_ + "/not.db --model SIFT+Boost-F").status,
             0);
@@ -342,6 +433,110 @@ TEST_F(Colmap, BadInputsAreRefused) {
   EXPECT_NE(r.output.find("SIFT"), std::string::npos) << r.output;
   EXPECT_NE(colmap_boost("restore --database_path " + db_).status, 0);  // nothing to restore
 }
+
+INSTANTIATE_TEST_SUITE_P(Binaries, Colmap, ::testing::ValuesIn(fbtest::colmap_binaries()),
+                         fbtest::colmap_binary_label);
+
+namespace {
+
+std::string scene_dir() { return FEATUREBOOSTER_SOURCE_DIR "/examples/scene"; }
+
+// "Registered images: N" of `colmap model_analyzer` on `model`; -1 when it fails.
+int registered_images(const std::string& binary, const std::string& model) {
+  const auto r = colmap(binary, "model_analyzer --path " + model);
+  std::smatch m;
+  if (r.status != 0 ||
+      !std::regex_search(r.output, m, std::regex("Registered images: *([0-9]+)"))) {
+    return -1;
+  }
+  return std::stoi(m[1]);
+}
+
+}  // namespace
+
+// The bundled scene end to end with each COLMAP binary and the project's own SIFT+Boost-F.
+class ColmapScene : public ::testing::TestWithParam<fbtest::ColmapBinary> {
+ protected:
+  void SetUp() override {
+    FB_REQUIRE_COLMAP_BINARY(GetParam());
+    dir_ = test_dir();
+  }
+  std::string dir_;
+};
+
+TEST_P(ColmapScene, PipelineRegistersEveryImageWithSiftBoostF) {
+  const std::string w = dir_ + "/ws";
+  const auto r = colmap_boost(
+      "pipeline --image_path " FEATUREBOOSTER_SOURCE_DIR "/examples/scene --workspace_path " + w +
+      " --model SIFT+Boost-F --num_threads 2 --colmap_path " + GetParam().path);
+  ASSERT_EQ(r.status, 0) << r.output;
+  const ColmapDialect dialect = fbtest::colmap_dialect_of(GetParam().path);
+  EXPECT_TRUE(fbtest::contains(r.output, "pipeline: COLMAP " + to_string(*dialect.version())));
+  const nlohmann::json s = nlohmann::json::parse(std::ifstream(w + "/stats.json"));
+  EXPECT_EQ(s["num_images"], 5);
+  EXPECT_EQ(s["num_reg_images"], 5);
+  EXPECT_GT(s["num_sparse_points"].get<int>(), 500);
+  EXPECT_GE(s["num_inlier_pairs"].get<int>(), 8);
+}
+
+TEST_P(ColmapScene, ABoostedDatabaseIsMatchedVerifiedMappedAndRestoredByteExact) {
+  const std::string& binary = GetParam().path;
+  const std::string db = fbtest::fresh_scene_database(dir_ + "/database.db", binary);
+  const auto original = fbtest::all_descriptors(db);
+  const bool typed =
+      fb::ColmapDatabase(db, fb::ColmapDatabase::Mode::kReadOnly).has_descriptor_types();
+  ASSERT_EQ(colmap_boost("boost --model SIFT+Boost-F --database_path " + db).status, 0);
+  for (const auto& [id, blob] : fbtest::all_descriptors(db)) {
+    EXPECT_EQ(blob.cols, 512) << id;
+    if (typed) {
+      EXPECT_EQ(blob.type, fb::kColmapUndefinedDescriptors) << id;
+    }
+  }
+  const auto matched =
+      colmap_boost("match --num_threads 2 --database_path " + db + " --colmap_path " + binary);
+  ASSERT_EQ(matched.status, 0) << matched.output;
+  const auto [pairs, inliers] =
+      fb::ColmapDatabase(db, fb::ColmapDatabase::Mode::kReadOnly).inlier_statistics();
+  EXPECT_GE(pairs, 8);
+  EXPECT_GT(inliers, 1000);
+  fs::create_directories(dir_ + "/sparse");
+  const auto mapped = fbtest::run_colmap_binary(
+      binary, "mapper",
+      {"--database_path", db, "--image_path", scene_dir(), "--output_path", dir_ + "/sparse",
+       "--Mapper.min_model_size", "3", "--Mapper.num_threads", "2"});
+  ASSERT_EQ(mapped.status, 0) << mapped.output;
+  EXPECT_EQ(registered_images(binary, dir_ + "/sparse/0"), 5);
+  ASSERT_EQ(colmap_boost("restore --database_path " + db).status, 0);
+  const auto restored = fbtest::all_descriptors(db);
+  ASSERT_EQ(restored.size(), original.size());
+  for (const auto& [id, blob] : original) EXPECT_TRUE(same_blob(restored.at(id), blob)) << id;
+}
+
+// COLMAP 4's global mapper, after view_graph_calibrator (the scene's images carry no focal
+// length); older binaries refuse it before the workspace is touched.
+TEST_P(ColmapScene, GlobalMapperRegistersEveryImageOrIsRefusedBeforeColmap4) {
+  const std::string w = dir_ + "/global";
+  const auto r = colmap_boost("pipeline --image_path " FEATUREBOOSTER_SOURCE_DIR
+                              "/examples/scene --workspace_path " +
+                              w + " --model SIFT+Boost-F --mapper global --num_threads 2" +
+                              " --colmap_path " + GetParam().path);
+  if (!fbtest::colmap_dialect_of(GetParam().path).has_global_mapper()) {
+    EXPECT_NE(r.status, 0);
+    EXPECT_TRUE(fbtest::contains(r.output, "--mapper global runs COLMAP 4's global_mapper"));
+    EXPECT_FALSE(fs::exists(w + "/database.db"));
+    EXPECT_FALSE(fs::exists(w + "/sparse"));
+    return;
+  }
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_TRUE(fbtest::contains(r.output, "pipeline: colmap view_graph_calibrator"));
+  const nlohmann::json s = nlohmann::json::parse(std::ifstream(w + "/stats.json"));
+  EXPECT_EQ(s["mapper"], "global");
+  EXPECT_EQ(s["num_reg_images"], 5) << r.output;
+  EXPECT_GT(s["num_sparse_points"].get<int>(), 500) << r.output;
+}
+
+INSTANTIATE_TEST_SUITE_P(Binaries, ColmapScene, ::testing::ValuesIn(fbtest::colmap_binaries()),
+                         fbtest::colmap_binary_label);
 
 TEST(ColmapPipeline, ReconstructsTheBundledSceneWithSiftAndASelfMadeBooster) {
   FB_REQUIRE_COLMAP();

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <random>
 
 #include "featurebooster/error.hpp"
@@ -235,4 +236,94 @@ TEST(Multiview, StrechaCameraFilesReadWithIntrinsicsAndRefuseDistortion) {
   EXPECT_DOUBLE_EQ(c.pose.rotation(1, 2), 1.0);
   EXPECT_THROW(fb::read_strecha_camera(write("bad.jpg.camera", "0.1 0 0")), fb::Error);
   std::filesystem::remove_all(dir);
+}
+
+// A dense depth map interpolates within a surface and knows nothing across an edge, outside
+// the image or where there is no surface.
+TEST(DepthMap, InterpolatesWithinSurfacesOnly) {
+  // 4 x 3 pixels: depth 2 + x / 10 on the left three columns, a nearer surface (1.0) in the last.
+  std::vector<float> d = {2.0F, 2.1F, 2.2F, 1.0F, 2.0F, 2.1F, 2.2F, 1.0F, 2.0F, 2.1F, 0.0F, 1.0F};
+  const fb::DepthMap map(4, 3, d, 0.1);
+  ASSERT_TRUE(map.at(0.5, 0.25).has_value());
+  EXPECT_NEAR(*map.at(0.5, 0.25), 2.05, 1e-6);
+  EXPECT_NEAR(*map.at(1.0, 0.0), 2.1, 1e-6);
+  EXPECT_FALSE(map.at(2.5, 0.5).has_value());   // straddles the edge to the nearer surface
+  EXPECT_FALSE(map.at(1.5, 1.5).has_value());   // touches a pixel without a surface
+  EXPECT_FALSE(map.at(-0.1, 0.5).has_value());  // outside
+  EXPECT_FALSE(map.at(0.5, 2.0).has_value());   // the last row has no row below it
+  EXPECT_THROW(fb::DepthMap(4, 2, d), fb::Error);
+}
+
+// Labels from exact depth maps: the wall and panel of the tests above as each camera's depth
+// map, keypoints at the points each camera sees (by that map). Every point and only it
+// corresponds to itself; a point hidden from the other view is never a positive.
+TEST(MultiviewLabels, DepthMapsLabelParallaxAndOcclusionExactly) {
+  std::mt19937 rng(5);
+  const auto points = scene_points(rng);
+  const fb::PinholeCamera a = camera_at({0, 0, 0}, 0.0);
+  const fb::PinholeCamera b = camera_at({1.5, 0, 0}, -6.0);
+  // The nearer of the two planes along each pixel's ray (scaled to camera depth 1).
+  const auto depth_map = [](const fb::PinholeCamera& c) {
+    std::vector<float> d(static_cast<std::size_t>(c.width) * static_cast<std::size_t>(c.height));
+    for (int y = 0; y < c.height; ++y) {
+      for (int x = 0; x < c.width; ++x) {
+        const Eigen::Vector3d ray =
+            c.pose.rotation.transpose() * c.intrinsics.inverse() * Eigen::Vector3d(x, y, 1);
+        const double panel = (6.0 - c.pose.centre.z()) / ray.z();
+        const Eigen::Vector3d p = c.pose.centre + panel * ray;
+        const bool on_panel = p.x() >= -1.02 && p.x() <= 0.02 && std::abs(p.y()) <= 1.52;
+        const double world_depth = on_panel ? panel : (10.0 - c.pose.centre.z()) / ray.z();
+        const Eigen::Vector3d hit = c.pose.centre + world_depth * ray;
+        d[static_cast<std::size_t>(y) * static_cast<std::size_t>(c.width) +
+          static_cast<std::size_t>(x)] = static_cast<float>(fb::project(c, hit).depth);
+      }
+    }
+    return fb::DepthMap(c.width, c.height, d);
+  };
+  const fb::DepthMap da = depth_map(a);
+  const fb::DepthMap db = depth_map(b);
+  // The points a camera sees: its depth map there is the point's own depth.
+  const auto seen = [&](const fb::PinholeCamera& c, const fb::DepthMap& m, std::vector<int>& ids) {
+    std::vector<Eigen::Vector2f> pixels;
+    for (std::size_t i = 0; i < points.size(); ++i) {
+      const fb::Projection p = fb::project(c, points[i]);
+      const std::optional<double> d = m.at(p.pixel.x(), p.pixel.y());
+      if (d && std::abs(*d / p.depth - 1.0) < 1e-3) {
+        ids.push_back(static_cast<int>(i));
+        pixels.emplace_back(p.pixel.cast<float>());
+      }
+    }
+    fb::RowMatrixXf k(static_cast<Eigen::Index>(pixels.size()), 2);
+    for (std::size_t i = 0; i < pixels.size(); ++i)
+      k.row(static_cast<Eigen::Index>(i)) = pixels[i].transpose();
+    return k;
+  };
+  std::vector<int> ia, ib;
+  const fb::RowMatrixXf ka = seen(a, da, ia);
+  const fb::RowMatrixXf kb = seen(b, db, ib);
+  std::vector<bool> known;
+  const Eigen::MatrixXi l = fb::multiview_labels(
+      a, ka, [&](double x, double y) { return da.at(x, y); }, b, kb,
+      [&](double x, double y) { return db.at(x, y); }, fb::LabelOptions{}, &known);
+  int true_positives = 0, wrong_positives = 0, wrong_negatives = 0, hidden_rows = 0;
+  for (Eigen::Index i = 0; i < l.rows(); ++i) {
+    EXPECT_TRUE(known[static_cast<std::size_t>(i)]) << "every keypoint lies on a surface";
+    const bool in_b = std::find(ib.begin(), ib.end(), ia[i]) != ib.end();
+    if (!in_b) ++hidden_rows;
+    for (Eigen::Index j = 0; j < l.cols(); ++j) {
+      const bool same = ia[i] == ib[j];
+      if (l(i, j) == 1) {
+        (same ? true_positives : wrong_positives)++;
+        EXPECT_TRUE(in_b);
+      }
+      if (l(i, j) == 0 && same) ++wrong_negatives;
+    }
+  }
+  int in_both = 0;
+  for (const int id : ia) in_both += std::count(ib.begin(), ib.end(), id) > 0 ? 1 : 0;
+  EXPECT_GT(in_both, 300);
+  EXPECT_EQ(true_positives, in_both) << "every point both views see is a correspondence";
+  EXPECT_EQ(wrong_positives, 0);
+  EXPECT_EQ(wrong_negatives, 0);
+  EXPECT_GT(hidden_rows, 10);
 }

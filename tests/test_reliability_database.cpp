@@ -293,7 +293,7 @@ TEST_F(Reliability, FailedVerificationLeavesTheDatabaseAsItWas) {
   const auto r = fbtest::run_command("COLMAP_EXE=/nonexistent " + fbtest::colmap_boost_path() +
                                      " match --max_ratio 0.6 --database_path " + db_);
   EXPECT_NE(r.status, 0);
-  EXPECT_TRUE(has(r, "cannot run '/nonexistent'")) << r.output;
+  EXPECT_TRUE(has(r, "cannot run COLMAP '/nonexistent'")) << r.output;
   EXPECT_TRUE(dump(db_, "matches") == matches) << "matches changed";
   EXPECT_TRUE(dump(db_, "two_view_geometries") == geometries) << "geometries changed";
   for (const auto& f : files_under(dir_)) EXPECT_EQ(f.find(".tmp-"), std::string::npos) << f;

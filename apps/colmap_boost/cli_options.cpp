@@ -42,3 +42,8 @@ CLI::Option* add_boolean_option(CLI::App* cmd, const std::string& name, bool& va
       ->check(CLI::IsMember({"0", "1", "true", "false"}))
       ->default_str(value ? "1" : "0");
 }
+
+CLI::Option* add_colmap_path_option(CLI::App* cmd, std::string& colmap_path) {
+  return cmd->add_option("--colmap_path", colmap_path,
+                         "COLMAP binary, 3.8 to 4.1 (default: $COLMAP_EXE, else colmap on PATH)");
+}

@@ -40,14 +40,15 @@ void run_multiview(const MultiviewOptions& o) {
   const std::size_t n = scene.resized.size();
   sift.extract(scene.folder, scene.resized);
   // Depth from raw COLMAP SIFT matches that agree with the known cameras, for every method.
-  std::vector<fb::RowMatrixXf> keypoints, descriptors;
+  std::vector<fb::RowMatrixXf> keypoints;
+  std::vector<fb::RowMatrixXu8> descriptors;
   for (const std::string& name : scene.resized) {
     const SiftCache::Raw& raw = sift.get(scene.folder, name);
-    keypoints.emplace_back(raw.keypoints.leftCols(2).array() - 0.5F);  // pixel centre at 0
-    descriptors.push_back(fb::sift_from_uint8(raw.descriptors));
+    keypoints.push_back(raw.keypoints);
+    descriptors.push_back(raw.descriptors);
   }
   const std::vector<fb::DepthSamples> depths =
-      fb::triangulate_depths(scene.cameras, keypoints, descriptors, {});
+      fb::triangulate_colmap_sift(scene.cameras, keypoints, descriptors, {});
   // The pairs that overlap: enough labelled SIFT correspondences, whatever the method.
   std::vector<ScenePair> pairs;
   for (std::size_t i = 0; i < n; ++i) {

@@ -10,9 +10,12 @@
 namespace fb = featurebooster;
 
 MatchStepResult run_match_step(fb::MatchDatabaseOptions options, bool verify,
-                               const std::string& log_path) {
+                               const std::string& log_path, const std::string& colmap_path) {
   MatchStepResult r;
+  const ColmapRun colmap = colmap_run_logging_to(log_path, colmap_path);
+  std::string verifier;
   if (verify) {
+    colmap_dialect(colmap);  // a binary that cannot run fails before any matching
     // On the staging copy match_database makes: the database changes only if this succeeds.
     options.verify = [&](const std::string& staging,
                          const std::vector<std::pair<fb::image_t, fb::image_t>>& ids) {
@@ -24,8 +27,8 @@ MatchStepResult run_match_step(fb::MatchDatabaseOptions options, bool verify,
       std::vector<std::pair<std::string, std::string>> pairs;
       pairs.reserve(ids.size());
       for (const auto& [a, b] : ids) pairs.emplace_back(names[a], names[b]);
-      verify_matches_with_colmap(colmap_run_logging_to(log_path), staging, pairs,
-                                 options.num_threads > 0 ? options.num_threads : -1, {});
+      verifier = verify_matches_with_colmap(colmap, staging, pairs,
+                                            options.num_threads > 0 ? options.num_threads : -1, {});
     };
   }
   r.summary = fb::match_database(options);
@@ -54,7 +57,7 @@ MatchStepResult run_match_step(fb::MatchDatabaseOptions options, bool verify,
     const auto [inlier_pairs, inlier_matches] = db.inlier_statistics();
     r.num_inlier_pairs = inlier_pairs;
     r.num_inlier_matches = inlier_matches;
-    std::cout << "verified with colmap matches_importer: " << inlier_pairs << " pairs with "
+    std::cout << "verified with colmap " << verifier << ": " << inlier_pairs << " pairs with "
               << inlier_matches << " inlier matches\n";
   }
   return r;
@@ -86,6 +89,8 @@ void add_match_command(CLI::App& app) {
       ->capture_default_str()
       ->check(CLI::IsMember({"sift", "rootsift"}));
   add_num_threads_option(cmd, o->num_threads);
+  auto colmap_path = std::make_shared<std::string>();
+  add_colmap_path_option(cmd, *colmap_path);
   cmd->callback([=] {
     if (o->match_type == "pairs" && o->match_list_path.empty()) {
       throw fb::Error("--match_type pairs needs --match_list_path");
@@ -93,6 +98,6 @@ void add_match_command(CLI::App& app) {
     if (cmd->count("--max_ratio") > 0) o->max_ratio = *ratio;
     if (cmd->count("--max_distance") > 0) o->max_distance = *distance;
     o->progress = progress_printer("match", "pairs");
-    run_match_step(*o, *verify, o->database_path + ".colmap.log");
+    run_match_step(*o, *verify, o->database_path + ".colmap.log", *colmap_path);
   });
 }

@@ -27,9 +27,11 @@ struct PipelineOptions {
   std::string match_type = "exhaustive";
   std::string match_list_path;
   std::string feature_extractor_args;
+  std::string mapper = "incremental";  // or "global": COLMAP 4's global_mapper
   std::string mapper_args;
   int num_threads = 0;
   std::string backend = "fast";
+  std::string colmap_path;
   bool overwrite = false;
 };
 
@@ -72,20 +74,56 @@ void print_row(const std::string& method, const nlohmann::json& s) {
             << s["num_inlier_matches"].get<std::int64_t>() << '\n';
 }
 
+// COLMAP's incremental `mapper`, or its global one, which needs focal-length priors:
+// view_graph_calibrator estimates them from the verified pairs where no camera has one.
+void run_mapper(const ColmapRun& colmap, const PipelineOptions& o, const std::string& db,
+                const fs::path& sparse, const std::string& threads) {
+  std::vector<std::string> args = {
+      "--database_path", db, "--image_path", o.image_path, "--output_path", sparse.string()};
+  if (o.mapper == "global") {
+    if (fb::ColmapDatabase(db, fb::ColmapDatabase::Mode::kReadOnly)
+            .num_cameras_without_prior_focal_length() > 0) {
+      std::cerr << "pipeline: colmap view_graph_calibrator (cameras without focal-length priors)\n";
+      run_colmap(colmap, "view_graph_calibrator", {"--database_path", db});
+    }
+    std::cerr << "pipeline: colmap global_mapper\n";
+    args.insert(args.end(), {"--GlobalMapper.num_threads", threads});
+  } else {
+    std::cerr << "pipeline: colmap mapper\n";
+    args.insert(args.end(), {"--Mapper.num_threads", threads});
+    // COLMAP drops models under 10 images unless they hold every image; small sets would then
+    // fail on one unregistered image. The statistics use the largest model either way.
+    if (o.mapper_args.find("--Mapper.min_model_size") == std::string::npos) {
+      args.insert(args.end(), {"--Mapper.min_model_size", "3"});
+    }
+  }
+  for (const auto& a : split_args(o.mapper_args)) args.push_back(a);
+  run_colmap(colmap, o.mapper == "global" ? "global_mapper" : "mapper", args);
+}
+
 void run_pipeline(const PipelineOptions& o) {
   const fs::path w = o.workspace_path;
   const std::string db = (w / "database.db").string();
   const fs::path sparse = w / "sparse";
-  if (fs::exists(db) || fs::exists(sparse)) {
-    if (!o.overwrite) {
-      throw fb::Error("workspace '" + o.workspace_path +
-                      "' already holds a database or sparse models; pass --overwrite 1");
-    }
-    fs::remove(db);
-    fs::remove_all(sparse);
+  if ((fs::exists(db) || fs::exists(sparse)) && !o.overwrite) {
+    throw fb::Error("workspace '" + o.workspace_path +
+                    "' already holds a database or sparse models; pass --overwrite 1");
   }
+  // The binary is asked first: one that cannot run, or lacks the mapper, changes nothing.
+  fs::create_directories(w);
+  const ColmapRun colmap = colmap_run_logging_to((w / "colmap.log").string(), o.colmap_path);
+  const ColmapDialect& dialect = colmap_dialect(colmap);
+  const std::string version =
+      dialect.version() ? to_string(*dialect.version()) : std::string("(version unknown)");
+  std::cerr << "pipeline: COLMAP " << version << " (" << colmap.executable << ")\n";
+  if (o.mapper == "global" && !dialect.has_global_mapper()) {
+    throw fb::Error("--mapper global runs COLMAP 4's global_mapper, which COLMAP " + version +
+                    " ('" + colmap.executable +
+                    "') lacks; use --mapper incremental or a COLMAP 4 (--colmap_path)");
+  }
+  fs::remove(db);
+  fs::remove_all(sparse);
   fs::create_directories(sparse);
-  const ColmapRun colmap = colmap_run_logging_to((w / "colmap.log").string());
   const std::string threads = std::to_string(o.num_threads > 0 ? o.num_threads : -1);
   const bool raw = o.model == "sift" || o.model == "rootsift";
   // Fail on a bad model before minutes of extraction; name rows by the configuration.
@@ -127,20 +165,9 @@ void run_pipeline(const PipelineOptions& o) {
   m.raw_feature = raw ? o.model : "sift";
   m.num_threads = o.num_threads;
   m.progress = progress_printer("match", "pairs");
-  const MatchStepResult matched = run_match_step(m, true, colmap.log_path);
+  const MatchStepResult matched = run_match_step(m, true, colmap.log_path, o.colmap_path);
 
-  std::cerr << "pipeline: colmap mapper\n";
-  std::vector<std::string> args = {"--database_path",      db,
-                                   "--image_path",         o.image_path,
-                                   "--output_path",        sparse.string(),
-                                   "--Mapper.num_threads", threads};
-  // COLMAP drops models under 10 images unless they hold every image; small sets would then
-  // fail on one unregistered image. The statistics use the largest model either way.
-  if (o.mapper_args.find("--Mapper.min_model_size") == std::string::npos) {
-    args.insert(args.end(), {"--Mapper.min_model_size", "3"});
-  }
-  for (const auto& a : split_args(o.mapper_args)) args.push_back(a);
-  run_colmap(colmap, "mapper", args);
+  run_mapper(colmap, o, db, sparse, threads);
 
   nlohmann::json best;
   for (const auto& entry : fs::directory_iterator(sparse)) {
@@ -150,12 +177,15 @@ void run_pipeline(const PipelineOptions& o) {
     if (best.is_null() || s["num_reg_images"] > best["num_reg_images"]) best = s;
   }
   if (best.is_null())
-    throw fb::Error("colmap mapper reconstructed no model; see " + colmap.log_path);
+    throw fb::Error("colmap " + o.mapper + " mapper reconstructed no model; see " +
+                    colmap.log_path);
   const fb::ColmapDatabase database(db, fb::ColmapDatabase::Mode::kReadOnly);
   best["num_images"] = static_cast<std::int64_t>(database.images().size());
   best["num_inlier_pairs"] = matched.num_inlier_pairs;
   best["num_inlier_matches"] = matched.num_inlier_matches;
   best["method"] = method;
+  best["mapper"] = o.mapper;
+  best["colmap_version"] = version;
 
   const std::string stats = o.output_path.empty() ? (w / "stats.json").string() : o.output_path;
   write_json_file(stats, best);
@@ -193,8 +223,14 @@ void add_pipeline_command(CLI::App& app) {
   cmd->add_option(
       "--feature_extractor_args", o->feature_extractor_args,
       "Options passed to colmap feature_extractor, e.g. \"--ImageReader.single_camera 1\"");
-  cmd->add_option("--mapper_args", o->mapper_args, "Options passed to colmap mapper");
+  cmd->add_option("--mapper", o->mapper,
+                  "incremental (colmap mapper) or global (COLMAP 4's global_mapper)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"incremental", "global"}));
+  cmd->add_option("--mapper_args", o->mapper_args,
+                  "Options passed to colmap mapper or global_mapper");
   add_num_threads_option(cmd, o->num_threads);
+  add_colmap_path_option(cmd, o->colmap_path);
   add_boolean_option(cmd, "--overwrite", o->overwrite, "Replace an earlier run in the workspace");
   cmd->callback([o] { run_pipeline(*o); });
 }

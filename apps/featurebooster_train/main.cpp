@@ -393,8 +393,14 @@ void train(const TrainOptions& o) {
   const std::vector<Pair> val_pairs =
       o.validation_sequences.empty() ? prepare(validation, 1, "val", o, c) : sequence_pairs(o, c);
   fb::train::MultiviewPairs real;
-  if (!o.multiview.train_scenes.empty() || !o.multiview.validation_scenes.empty())
-    real = fb::train::prepare_multiview(o.multiview, c, o.work_path);
+  if (!o.multiview.train_scenes.empty() || !o.multiview.validation_scenes.empty() ||
+      (o.multiview.rendered_scenes > 0 && !o.validate_only)) {
+    fb::train::MultiviewSource source = o.multiview;
+    for (const fs::path& p : images) source.textures.push_back(p.string());
+    source.seed = o.seed;
+    if (o.validate_only) source.rendered_scenes = 0;
+    real = fb::train::prepare_multiview(source, c, o.work_path);
+  }
   if (o.validate_only) real.train.clear();
   std::cerr << "train: " << train_pairs.size() << " homography and " << real.train.size()
             << " real training pairs; " << val_pairs.size() << " homography validation pairs"
@@ -690,8 +696,17 @@ int main(int argc, char** argv) {
                  "The scenes' images are resized by this before extraction")
       ->capture_default_str()
       ->check(CLI::Range(0.05, 1.0));
+  app.add_option("--rendered_scenes", o.multiview.rendered_scenes,
+                 "Rendered scenes (boxes, cylinders and walls painted with the training images, "
+                 "under changing light, with exact depth) whose pairs join the real training "
+                 "pairs; made once in WORK/rendered")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--rendered_views", o.multiview.render.views, "Views of each rendered scene")
+      ->capture_default_str()
+      ->check(CLI::Range(2, 64));
   app.add_option("--multiview_fraction", o.multiview_fraction,
-                 "Share of each batch drawn from the real pairs (1: real pairs only)")
+                 "Share of each batch drawn from the real and rendered pairs (1: those only)")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1.0));
   app.add_flag("--validate_only", o.validate_only,

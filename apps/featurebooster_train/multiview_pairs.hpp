@@ -3,6 +3,7 @@
 #include <string>
 #include <vector>
 
+#include "scene_renderer.hpp"
 #include "views.hpp"
 
 namespace featurebooster::train {
@@ -15,6 +16,12 @@ struct MultiviewSource {
   int min_positives = 32;  // a pair with fewer labelled correspondences is dropped
   double positive_px = 3.0, negative_px = 15.0;  // at the resized scale
   int max_features = 2048;
+  // Rendered scenes (scene_renderer.hpp), for training only: painted with `textures` (the
+  // training photographs, never the held-out ones), made in WORK/rendered.
+  int rendered_scenes = 0;
+  RenderOptions render;
+  std::vector<std::string> textures;
+  unsigned seed = 0;
 };
 
 struct MultiviewPairs {
@@ -25,7 +32,8 @@ struct MultiviewPairs {
 // cameras, then each overlapping pair labelled (multiview_labels). Cached in
 // WORK/multiview-SCENE (refused when made with other settings). Pairs between a training and
 // a held-out image are dropped. ORB configurations get ORB views of the same images, labelled
-// with the SIFT depths.
+// with the SIFT depths. Rendered scenes' pairs are labelled with their exact depth maps and
+// join the training pairs.
 MultiviewPairs prepare_multiview(const MultiviewSource& source, const ModelConfig& c,
                                  const std::string& work_path);
 

@@ -29,11 +29,30 @@ struct ColmapImage {
   int height = 0;
 };
 
+// COLMAP 4's descriptors.type: which extractor wrote a row (its FeatureExtractorType). COLMAP's
+// matchers refuse rows of another type, so boosted rows say UNDEFINED.
+constexpr int kColmapUndefinedDescriptors = -1;
+constexpr int kColmapSiftDescriptors = 0;
+constexpr int kColmapAlikedN16RotDescriptors = 1;
+constexpr int kColmapAlikedN32Descriptors = 2;
+// "SIFT", "ALIKED_N16ROT", "ALIKED_N32", "UNDEFINED", or "type N" for one COLMAP adds later.
+std::string colmap_descriptor_type_name(int type);
+
 // A descriptors row blob as COLMAP stores it: rows x cols bytes.
 struct DescriptorBlob {
   std::int64_t rows = 0;
   std::int64_t cols = 0;
   std::vector<unsigned char> data;
+  std::optional<int> type;  // descriptors.type; empty where the column does not exist (< 4.0)
+};
+
+// A row of two_view_geometries. What COLMAP left NULL (or empty) is absent.
+struct TwoViewGeometry {
+  int config = 0;  // COLMAP's TwoViewGeometry::ConfigurationType (0: undefined, 2: calibrated...)
+  MatchList inlier_matches;
+  std::optional<Eigen::Matrix3d> F;
+  std::optional<Eigen::Matrix3d> E;
+  std::optional<Eigen::Matrix3d> H;
 };
 
 // What the descriptors table holds, recorded in our table featurebooster_state.
@@ -43,9 +62,10 @@ struct DescriptorState {
   int width = 128;                  // floats per descriptor, or bits
 };
 
-// A small typed layer over a COLMAP SQLite database. Works on COLMAP 3.8's schema and newer
-// ones: only the tables and columns it needs are touched, nothing is recreated, and the journal
-// mode the database has (COLMAP's WAL, or rollback) is never changed.
+// A small typed layer over a COLMAP SQLite database. Works on the schemas of COLMAP 3.8 to 4.1
+// (3.10's pose_priors, 3.12's rigs and frames, 4.0's descriptors.type) and newer ones: only the
+// tables and columns it needs are touched, nothing is recreated, and the journal mode the
+// database has (COLMAP's WAL, or rollback) is never changed.
 class ColmapDatabase {
  public:
   enum class Mode { kReadOnly, kReadWrite };
@@ -60,14 +80,19 @@ class ColmapDatabase {
   RowMatrixXf keypoints(image_t image_id) const;  // N x 2, 4 or 6 float32 columns
   void write_keypoints(image_t image_id, const RowMatrixXf& keypoints);
   DescriptorBlob descriptors(image_t image_id) const;
+  // Where descriptors.type exists, writes blob.type (SIFT when empty).
   void write_descriptors(image_t image_id, const DescriptorBlob& blob);
+  // Whether descriptors has COLMAP 4's type column.
+  bool has_descriptor_types() const { return descriptor_types_; }
 
   DescriptorState descriptor_state() const;
   bool is_boosted() const;
-  // Marks the database as boosted; the original descriptors go to our own table.
+  // Marks the database as boosted; the original descriptors (and type) go to our own table.
   void save_original_descriptors(image_t image_id, const DescriptorBlob& blob);
+  // Records what the descriptors table holds; for anything but COLMAP SIFT, also sets every
+  // image's descriptors.type (where it exists) to UNDEFINED, so that COLMAP refuses to match them.
   void set_descriptor_state(const DescriptorState& state);
-  // Puts the original descriptors back and removes the project's tables.
+  // Puts the original descriptors (and types) back and removes the project's tables.
   std::size_t restore_original_descriptors();
   // Removes the project's tables without restoring (their descriptors were replaced).
   void drop_project_tables();
@@ -75,6 +100,8 @@ class ColmapDatabase {
   // Matches (uint32 index pairs) for id1 < id2 or id1 > id2; stored as COLMAP does.
   void write_matches(image_t id1, image_t id2, const MatchList& matches);
   MatchList read_matches(image_t id1, image_t id2) const;
+  // The pair's verified geometry, inliers swapped like read_matches; empty when there is none.
+  std::optional<TwoViewGeometry> read_two_view_geometry(image_t id1, image_t id2) const;
   void delete_matches_and_geometries(image_t id1, image_t id2);
   void clear_matches_and_geometries();
   // In one transaction of its own: runs `check` (which may throw to write nothing), then replaces
@@ -84,6 +111,9 @@ class ColmapDatabase {
                           const std::vector<std::pair<image_t, image_t>>& pairs,
                           const std::function<void()>& check);
   std::int64_t num_matched_pairs() const;
+  // Cameras whose prior_focal_length is 0 (no EXIF focal length): COLMAP 4's global mapper wants
+  // view_graph_calibrator to estimate theirs first.
+  std::int64_t num_cameras_without_prior_focal_length() const;
   // Pairs with verified inliers and their total number of inlier matches.
   std::pair<std::int64_t, std::int64_t> inlier_statistics() const;
   // Changes whenever another connection commits to the database (PRAGMA data_version).
@@ -126,6 +156,7 @@ class ColmapDatabase {
   void exec(const std::string& sql) const;
   std::string path_;
   sqlite3* db_ = nullptr;
+  bool descriptor_types_ = false;
 };
 
 // Copies a database with SQLite's online backup (a consistent snapshot) to a new file `to`,

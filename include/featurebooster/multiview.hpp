@@ -54,6 +54,27 @@ class DepthSamples {
   std::size_t count_ = 0;
 };
 
+// A dense depth map, as a renderer knows it: camera-frame depth per pixel (row-major, pixel
+// centres at integers; 0 where there is no surface).
+class DepthMap {
+ public:
+  // max_step: neighbouring pixels whose depths differ by more (relatively) straddle an edge.
+  DepthMap(int width, int height, std::vector<float> depth, double max_step = 0.02);
+  // Bilinear between the four pixels around (x, y); unknown outside, on an edge, or off-surface.
+  std::optional<double> at(double x, double y) const;
+  int width() const { return width_; }
+  int height() const { return height_; }
+  const std::vector<float>& values() const { return depth_; }
+
+ private:
+  int width_, height_;
+  std::vector<float> depth_;
+  double max_step_;
+};
+
+// Any per-image depth: a keypoint's camera-frame depth, or nothing where it is unknown.
+using DepthLookup = std::function<std::optional<double>(double x, double y)>;
+
 struct TriangulationOptions {
   double max_ratio = 0.8;              // Lowe's test on the raw descriptors, mutual matches
   double max_epipolar_px = 2.0;        // also the largest reprojection error kept
@@ -67,6 +88,13 @@ std::vector<DepthSamples> triangulate_depths(const std::vector<PinholeCamera>& c
                                              const std::vector<RowMatrixXf>& keypoints,
                                              const std::vector<RowMatrixXf>& descriptors,
                                              const TriangulationOptions& options);
+
+// triangulate_depths on COLMAP SIFT as a database holds it: keypoints N x >= 2 with pixel
+// centres at 0.5, descriptors as bytes; the depths are for pixel centres at 0.
+std::vector<DepthSamples> triangulate_colmap_sift(const std::vector<PinholeCamera>& cameras,
+                                                  const std::vector<RowMatrixXf>& keypoints,
+                                                  const std::vector<RowMatrixXu8>& descriptors,
+                                                  const TriangulationOptions& options);
 
 struct LabelOptions {
   double positive_px = 3.0;           // the paper's: closer to the reprojection is a correspondence
@@ -83,6 +111,12 @@ Eigen::MatrixXi multiview_labels(const PinholeCamera& first_camera, const RowMat
                                  const DepthSamples& first_depth,
                                  const PinholeCamera& second_camera, const RowMatrixXf& second,
                                  const DepthSamples& second_depth, const LabelOptions& options,
+                                 std::vector<bool>* first_known = nullptr);
+// The same with any depth source (a DepthMap of a rendered view, for example).
+Eigen::MatrixXi multiview_labels(const PinholeCamera& first_camera, const RowMatrixXf& first,
+                                 const DepthLookup& first_depth, const PinholeCamera& second_camera,
+                                 const RowMatrixXf& second, const DepthLookup& second_depth,
+                                 const LabelOptions& options,
                                  std::vector<bool>* first_known = nullptr);
 
 // How many keypoints of the first view have at least one correspondence (label 1).

@@ -24,6 +24,8 @@ struct PinholeCamera {
 };
 // One of Strecha's NAME.camera files; refuses non-zero distortion.
 PinholeCamera read_strecha_camera(const std::string& file);
+// Writes `camera` in that format (no distortion), whole or not at all.
+void write_strecha_camera(const std::string& file, const PinholeCamera& camera);
 
 // The registered images of a COLMAP sparse model folder (images.bin, or images.txt).
 std::vector<CameraPose> read_colmap_poses(const std::string& model_path);
