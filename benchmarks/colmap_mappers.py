@@ -2,7 +2,7 @@
 """COLMAP 4's incremental `mapper` beside its `global_mapper` on one boosted, matched and verified
 database per image set (colmap_boost pipeline with SIFT+Boost-F). Stdlib only.
 
-    benchmarks/colmap_mappers.py --colmap ../shared/colmap-4.1.1/bin/colmap \
+    benchmarks/colmap_mappers.py --colmap_path ../shared/colmap-4.1.1/bin/colmap \
         --image_path ../shared/data/multiview-gt/entry-P10/images
 """
 import argparse
@@ -13,6 +13,13 @@ import subprocess
 import sys
 import tempfile
 import time
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "scripts"))
+from option_names import add_renamed  # noqa: E402
+
+# Registry names resolve to this checkout's models/ when the runs are not told otherwise (the
+# built binaries search only FEATUREBOOSTER_MODEL_PATH and the installed models).
+os.environ.setdefault("FEATUREBOOSTER_MODEL_PATH",
+                      os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "models"))
 
 ENV = dict(os.environ, QT_QPA_PLATFORM="offscreen")
 
@@ -33,9 +40,9 @@ def analyse(colmap, model):
 
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--colmap", required=True, help="a COLMAP 4 binary")
+    add_renamed(p, "--colmap_path", "--colmap", dest="colmap", required=True, help="a COLMAP 4 binary")
     p.add_argument("--image_path", action="append", required=True, help="an image folder")
-    p.add_argument("--colmap_boost", default="build/apps/colmap_boost/colmap_boost")
+    add_renamed(p, "--colmap_boost_path", "--colmap_boost", dest="colmap_boost", default="build/apps/colmap_boost/colmap_boost")
     p.add_argument("--num_threads", type=int, default=2)
     p.add_argument("--extractor_args", default="--SiftExtraction.max_image_size 1600 "
                    "--SiftExtraction.max_num_features 2048")

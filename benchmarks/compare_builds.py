@@ -6,8 +6,8 @@ two tables made minutes apart cannot be compared. This script runs `colmap_boost
 baseline and the candidate build in turn, several rounds, and prints each round's medians and the
 candidate / baseline ratio of the per-round medians:
 
-    benchmarks/compare_builds.py --baseline /tmp/old/colmap_boost \\
-        --candidate build/apps/colmap_boost/colmap_boost --model SIFT+Boost-F --backends fast,int8
+    benchmarks/compare_builds.py --baseline_path /tmp/old/colmap_boost \\
+        --candidate_path build/apps/colmap_boost/colmap_boost --model SIFT+Boost-F --backends fast,int8
 """
 import argparse
 import json
@@ -16,6 +16,13 @@ import statistics
 import subprocess
 import sys
 import tempfile
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "scripts"))
+from option_names import add_renamed  # noqa: E402
+
+# Registry names resolve to this checkout's models/ when the runs are not told otherwise (the
+# built binaries search only FEATUREBOOSTER_MODEL_PATH and the installed models).
+os.environ.setdefault("FEATUREBOOSTER_MODEL_PATH",
+                      os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "models"))
 
 
 def run_bench(binary, args, report):
@@ -31,8 +38,8 @@ def run_bench(binary, args, report):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--baseline", required=True, help="colmap_boost binary to compare against")
-    parser.add_argument("--candidate", required=True, help="colmap_boost binary with the change")
+    add_renamed(parser, "--baseline_path", "--baseline", dest="baseline", required=True, help="colmap_boost binary to compare against")
+    add_renamed(parser, "--candidate_path", "--candidate", dest="candidate", required=True, help="colmap_boost binary with the change")
     parser.add_argument("--model", default="SIFT+Boost-F")
     parser.add_argument("--backends", default="fast,int8,bf16")
     parser.add_argument("--num_keypoints", type=int, default=2000)

@@ -3,7 +3,7 @@
 JSON report, and rewrites the table in benchmarks/README.md between its markers. Stdlib only.
 
     benchmarks/engine_bench.py --model_path_env ../shared/weights/featurebooster-official
-    benchmarks/engine_bench.py --from_results benchmarks/results   # table only, no runs
+    benchmarks/engine_bench.py --results_path benchmarks/results   # table only, no runs
 """
 import argparse
 import json
@@ -12,6 +12,8 @@ import re
 import subprocess
 import sys
 import time
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "scripts"))
+from option_names import add_renamed  # noqa: E402
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DEFAULT_BINARY = os.path.join(REPO, "build", "apps", "colmap_boost", "colmap_boost")
@@ -182,11 +184,11 @@ def update_readme(path, table):
 def main():
     p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--colmap_boost", default=DEFAULT_BINARY,
+    add_renamed(p, "--colmap_boost_path", "--colmap_boost", dest="colmap_boost", default=DEFAULT_BINARY,
                    help="the binary, or the folder holding it (default: %(default)s)")
     p.add_argument("--models", type=comma_list, default=DEFAULT_MODELS,
                    help="comma-separated (default: %s)" % ",".join(DEFAULT_MODELS))
-    p.add_argument("--threads", type=positive_ints, default=[1, 2],
+    add_renamed(p, "--num_threads", "--threads", dest="threads", type=positive_ints, default=[1, 2],
                    help="comma-separated thread counts (default: 1,2)")
     p.add_argument("--backends", type=comma_list, default=BACKENDS,
                    help="comma-separated (default: %s)" % ",".join(BACKENDS))
@@ -198,11 +200,11 @@ def main():
     # This checkout's weights by default: an installed copy, searched first, may be older.
     p.add_argument("--model_path_env", default=os.path.join(REPO, "models"),
                    help="FEATUREBOOSTER_MODEL_PATH for the runs (default: %(default)s)")
-    p.add_argument("--output_dir", default=os.path.join(REPO, "benchmarks", "results"),
+    add_renamed(p, "--output_path", "--output_dir", dest="output_dir", default=os.path.join(REPO, "benchmarks", "results"),
                    help="where the JSON reports go (default: %(default)s)")
-    p.add_argument("--readme", default=os.path.join(REPO, "benchmarks", "README.md"),
+    add_renamed(p, "--readme_path", "--readme", dest="readme", default=os.path.join(REPO, "benchmarks", "README.md"),
                    help="the page whose table is rewritten (default: %(default)s)")
-    p.add_argument("--from_results", metavar="DIR",
+    add_renamed(p, "--results_path", "--from_results", dest="from_results", metavar="DIR",
                    help="no runs: rebuild the table from the JSON reports in DIR")
     args = p.parse_args()
     if args.repeats <= 0:

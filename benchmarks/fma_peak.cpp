@@ -7,7 +7,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdio>
-#include <featurebooster/config.hpp>
+#include <featurebooster/core/config.hpp>
 #include <thread>
 #include <vector>
 

@@ -2,7 +2,7 @@
 """Exhaustive matching throughput: colmap_boost match (float L2 and binary Hamming) beside
 `colmap exhaustive_matcher` (CPU SIFT) on the same synthetic databases. Stdlib only.
 
-    benchmarks/match_throughput.py --num_images 10 --num_features 2000,8000
+    benchmarks/match_throughput.py --num_images 10 --max_num_features 2000,8000
 """
 import argparse
 import os
@@ -15,6 +15,13 @@ import subprocess
 import sys
 import tempfile
 import time
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "scripts"))
+from option_names import add_renamed  # noqa: E402
+
+# Registry names resolve to this checkout's models/ when the runs are not told otherwise (the
+# built binaries search only FEATUREBOOSTER_MODEL_PATH and the installed models).
+os.environ.setdefault("FEATUREBOOSTER_MODEL_PATH",
+                      os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "models"))
 
 
 def make_database(colmap, path, num_images, num_features, rng):
@@ -61,10 +68,10 @@ def timed(command):
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--num_images", type=int, default=10)
-    p.add_argument("--num_features", default="2000,8000")
+    add_renamed(p, "--max_num_features", "--num_features", dest="num_features", default="2000,8000")
     p.add_argument("--num_threads", type=int, default=2)
-    p.add_argument("--colmap", default=shutil.which("colmap") or "colmap")
-    p.add_argument("--colmap_boost", default=shutil.which("colmap_boost") or "colmap_boost")
+    add_renamed(p, "--colmap_path", "--colmap", dest="colmap", default=shutil.which("colmap") or "colmap")
+    add_renamed(p, "--colmap_boost_path", "--colmap_boost", dest="colmap_boost", default=shutil.which("colmap_boost") or "colmap_boost")
     args = p.parse_args()
     rng = random.Random(7)
     pairs = args.num_images * (args.num_images - 1) // 2

@@ -19,6 +19,13 @@ import shutil
 import subprocess
 import sys
 import time
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "scripts"))
+from option_names import add_renamed  # noqa: E402
+
+# Registry names resolve to this checkout's models/ when the runs are not told otherwise (the
+# built binaries search only FEATUREBOOSTER_MODEL_PATH and the installed models).
+os.environ.setdefault("FEATUREBOOSTER_MODEL_PATH",
+                      os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "models"))
 
 COLUMNS = [  # (stats key, header, format)
     ("num_images", "images", "{:d}"),
@@ -63,7 +70,7 @@ def run_method(args, method, index):
                    "--num_threads", str(args.num_threads), "--overwrite", "1"]
         database = os.path.join(args.dataset_path, "database.db")
         if os.path.exists(database):
-            command += ["--database_path", database]
+            command += ["--input_database_path", database]
         if args.feature_extractor_args:
             command += ["--feature_extractor_args", args.feature_extractor_args]
         if args.mapper_args:
@@ -105,7 +112,7 @@ def main():
     p.add_argument("--method", action="append", dest="methods",
                    help="sift, rootsift, a registry name, .safetensors, .pth or .json (repeatable; "
                         "default: sift rootsift SIFT+Boost-F SIFT+Boost-B)")
-    p.add_argument("--colmap_boost", default=shutil.which("colmap_boost") or "colmap_boost")
+    add_renamed(p, "--colmap_boost_path", "--colmap_boost", dest="colmap_boost", default=shutil.which("colmap_boost") or "colmap_boost")
     p.add_argument("--num_threads", type=int, default=0)
     p.add_argument("--feature_extractor_args", default="")
     p.add_argument("--mapper_args", default="")

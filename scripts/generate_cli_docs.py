@@ -5,8 +5,8 @@ Runs `colmap_boost --help`, takes the verbs from its subcommand list, runs
 `colmap_boost VERB --help` for each and writes one Markdown page: a verb table, then every
 verb's help verbatim. Python 3 standard library only.
 
-  scripts/generate_cli_docs.py --colmap_boost build/apps/colmap_boost/colmap_boost
-  scripts/generate_cli_docs.py --check --colmap_boost build/apps/colmap_boost/colmap_boost
+  scripts/generate_cli_docs.py --colmap_boost_path build/apps/colmap_boost/colmap_boost
+  scripts/generate_cli_docs.py --check --colmap_boost_path build/apps/colmap_boost/colmap_boost
 
 --check writes nothing and exits 1 with a unified diff when the file differs (the CTest test
 cli_docs_up_to_date runs it).
@@ -18,6 +18,8 @@ import os
 import re
 import subprocess
 import sys
+
+from option_names import add_renamed
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 NAME = "colmap_boost"
@@ -66,7 +68,7 @@ def markdown(binary):
         "do not edit by hand. -->",
         "",
         "Generated from `colmap_boost --help` and `colmap_boost VERB --help` by",
-        "`python3 scripts/generate_cli_docs.py --colmap_boost build/apps/colmap_boost/colmap_boost`;",
+        "`python3 scripts/generate_cli_docs.py --colmap_boost_path build/apps/colmap_boost/colmap_boost`;",
         "the test `cli_docs_up_to_date` (`ctest --test-dir build -R cli_docs_up_to_date`) fails when",
         "this page and the tool disagree. Every verb exits non-zero with a one-line error on stderr",
         "when it fails. The [README](../README.md) shows the verbs at work.",
@@ -83,9 +85,9 @@ def markdown(binary):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--colmap_boost", default=os.path.join(REPO, "build", "apps", NAME, NAME),
+    add_renamed(parser, "--colmap_boost_path", "--colmap_boost", dest="colmap_boost", default=os.path.join(REPO, "build", "apps", NAME, NAME),
                         help="the colmap_boost binary (default: build/apps/colmap_boost/colmap_boost)")
-    parser.add_argument("--docs", default=os.path.join(REPO, "docs", "cli.md"),
+    add_renamed(parser, "--docs_path", "--docs", dest="docs", default=os.path.join(REPO, "docs", "cli.md"),
                         help="the Markdown file to write or check (default: docs/cli.md)")
     parser.add_argument("--check", action="store_true",
                         help="write nothing; exit 1 with a diff when the file differs")
@@ -113,8 +115,8 @@ def main():
                 old.splitlines(True), text.splitlines(True), args.docs,
                 f"{args.docs} (from {NAME} --help)"))
             print(f"{args.docs} differs from {NAME}'s --help texts: regenerate it with "
-                  f"python3 scripts/generate_cli_docs.py --colmap_boost {args.colmap_boost} "
-                  f"--docs {args.docs}", file=sys.stderr)
+                  f"python3 scripts/generate_cli_docs.py --colmap_boost_path {args.colmap_boost} "
+                  f"--docs_path {args.docs}", file=sys.stderr)
             return 1
         print(f"{args.docs} matches {NAME}'s --help texts")
         return 0

@@ -78,15 +78,20 @@ def ms(value):
 
 
 def hpatches_table(report):
+    """MMA at 1, 3, 5 and 10 px; correct = MMA@3 x matches, the matches within 3 px per pair."""
     thresholds = report.get("thresholds", list(range(1, 11)))
     shown = [t for t in (1, 3, 5, 10) if t in thresholds]
-    lines = ["| method | features | matches | " + " | ".join(f"MMA@{t}" for t in shown) + " |",
-             "|---|---:|---:|" + "---:|" * len(shown)]
+    lines = ["| method | features | matches | correct | " +
+             " | ".join(f"MMA@{t}" for t in shown) + " |",
+             "|---|---:|---:|---:|" + "---:|" * len(shown)]
     for method, m in sorted(report["methods"].items(), key=order):
         mma = m["mma"]["all"]
         cells = [fmt(mma[thresholds.index(t)], 3) if mma else "–" for t in shown]
+        correct = (mma[thresholds.index(3)] * m["num_matches"]
+                   if mma and 3 in thresholds and m.get("num_matches") is not None else None)
         lines.append(f"| {label(method)} | {fmt(m.get('num_features'), 1)} | "
-                     f"{fmt(m.get('num_matches'), 1)} | " + " | ".join(cells) + " |")
+                     f"{fmt(m.get('num_matches'), 1)} | {fmt(correct, 1)} | " +
+                     " | ".join(cells) + " |")
     return lines
 
 

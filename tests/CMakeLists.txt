@@ -1,9 +1,12 @@
 find_package(GTest REQUIRED)
+# The installed library searches only FEATUREBOOSTER_MODEL_PATH and the installed models; the
+# build's own tests (and the processes they start) find the source tree's models/ this way.
+set(FEATUREBOOSTER_TEST_ENVIRONMENT "FEATUREBOOSTER_MODEL_PATH=${PROJECT_SOURCE_DIR}/models")
 find_package(SQLite3 REQUIRED)
 
-add_library(featurebooster_test_support STATIC test_support.cpp colmap_fixture.cpp)
+add_library(featurebooster_test_support STATIC test_support.cpp colmap_fixture.cpp sql_connection.cpp)
 target_include_directories(featurebooster_test_support PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}"
-                           "${PROJECT_SOURCE_DIR}/src")
+                           "${PROJECT_SOURCE_DIR}/src/core")
 target_link_libraries(featurebooster_test_support PUBLIC featurebooster GTest::gtest ZLIB::ZLIB
                       opencv_imgcodecs opencv_imgproc)
 target_compile_definitions(featurebooster_test_support PUBLIC
@@ -34,7 +37,7 @@ foreach(name IN LISTS FEATUREBOOSTER_TESTS)
   target_link_libraries(${name} PRIVATE featurebooster_test_support GTest::gtest_main SQLite::SQLite3
                         featurebooster_warnings)
   add_dependencies(${name} colmap_boost)
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "${FEATUREBOOSTER_TEST_ENVIRONMENT}")
 endforeach()
 
 # Truncated and mutated weight files must give featurebooster::Error, never a crash. CI runs this
@@ -42,7 +45,7 @@ endforeach()
 add_executable(test_fuzz_loaders test_fuzz_loaders.cpp)
 target_link_libraries(test_fuzz_loaders PRIVATE featurebooster_test_support GTest::gtest_main
                       featurebooster_warnings)
-gtest_discover_tests(test_fuzz_loaders DISCOVERY_TIMEOUT 60 PROPERTIES LABELS fuzz)
+gtest_discover_tests(test_fuzz_loaders DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "${FEATUREBOOSTER_TEST_ENVIRONMENT}" LABELS fuzz)
 
 # What must never be lost or written where it should not be (docs/reliability.md): hostile names,
 # concurrent processes on one database, failure order, featureless images, hostile weights and
@@ -51,7 +54,7 @@ add_executable(test_reliability test_reliability_database.cpp test_reliability_i
 target_link_libraries(test_reliability PRIVATE featurebooster_test_support GTest::gtest_main
                       SQLite::SQLite3 featurebooster_warnings)
 add_dependencies(test_reliability colmap_boost)
-gtest_discover_tests(test_reliability DISCOVERY_TIMEOUT 60 PROPERTIES LABELS reliability)
+gtest_discover_tests(test_reliability DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "${FEATUREBOOSTER_TEST_ENVIRONMENT}" LABELS reliability)
 
 # find_package(featurebooster) from another CMake project, against an installed copy.
 add_test(NAME PackageConfig.FindPackageFromAnotherProject
@@ -64,7 +67,7 @@ add_test(NAME PackageConfig.FindPackageFromAnotherProject
 if(TARGET featurebooster_torch)
   add_executable(test_torch test_torch.cpp)
   target_link_libraries(test_torch PRIVATE featurebooster_test_support featurebooster_torch GTest::gtest_main)
-  gtest_discover_tests(test_torch DISCOVERY_TIMEOUT 120)
+  gtest_discover_tests(test_torch DISCOVERY_TIMEOUT 120 PROPERTIES ENVIRONMENT "${FEATUREBOOSTER_TEST_ENVIRONMENT}")
 endif()
 
 # The trainer end to end on ORB: a fixed seed gives the same weights, a resumed run ends where an
@@ -94,9 +97,9 @@ endif()
 
 foreach(name IN ITEMS test_kernels test_linear_aft)
   add_executable(${name} ${name}.cpp)
-  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/src)
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/src/core)
   target_link_libraries(${name} PRIVATE featurebooster GTest::gtest_main featurebooster_warnings)
-  gtest_discover_tests(${name})
+  gtest_discover_tests(${name} PROPERTIES ENVIRONMENT "${FEATUREBOOSTER_TEST_ENVIRONMENT}")
 endforeach()
 
 # docs/cli.md is generated from colmap_boost's --help texts, and the tables of docs/evaluation.md
@@ -106,7 +109,7 @@ find_package(Python3 COMPONENTS Interpreter)
 if(Python3_Interpreter_FOUND)
   add_test(NAME cli_docs_up_to_date
     COMMAND ${Python3_EXECUTABLE} scripts/generate_cli_docs.py --check
-            --colmap_boost $<TARGET_FILE:colmap_boost> --docs docs/cli.md
+            --colmap_boost_path $<TARGET_FILE:colmap_boost> --docs_path docs/cli.md
     WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
   add_test(NAME results_tables_up_to_date
     COMMAND ${Python3_EXECUTABLE} scripts/results_tables.py --check docs/evaluation.md
@@ -117,20 +120,23 @@ endif()
 add_executable(test_scene_renderer test_scene_renderer.cpp)
 target_link_libraries(test_scene_renderer PRIVATE featurebooster_test_support
                       featurebooster_scene_renderer GTest::gtest_main featurebooster_warnings)
-gtest_discover_tests(test_scene_renderer DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(test_scene_renderer DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "${FEATUREBOOSTER_TEST_ENVIRONMENT}")
 
-# COLMAP's versions (apps/colmap_boost/colmap_version.hpp): the fixture spells options for each
+# COLMAP's versions (apps/common/colmap_version.hpp): the fixture spells options for each
 # binary it runs, and test_colmap_versions checks the mapping and the detection.
-target_include_directories(featurebooster_test_support PUBLIC "${PROJECT_SOURCE_DIR}/apps/colmap_boost")
-target_link_libraries(featurebooster_test_support PUBLIC featurebooster_colmap_runner SQLite::SQLite3)
+target_link_libraries(featurebooster_test_support PUBLIC featurebooster_app_common SQLite::SQLite3)
 add_executable(test_colmap_versions test_colmap_versions.cpp)
 target_link_libraries(test_colmap_versions PRIVATE featurebooster_test_support GTest::gtest_main
                       SQLite::SQLite3 featurebooster_warnings)
 add_dependencies(test_colmap_versions colmap_boost)
-gtest_discover_tests(test_colmap_versions DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(test_colmap_versions DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "${FEATUREBOOSTER_TEST_ENVIRONMENT}")
 # Every database layout from COLMAP 3.8 to 4.1, written from each release's schema.
 add_executable(test_colmap_schemas test_colmap_schemas.cpp)
 target_link_libraries(test_colmap_schemas PRIVATE featurebooster_test_support GTest::gtest_main
                       SQLite::SQLite3 featurebooster_warnings)
 add_dependencies(test_colmap_schemas colmap_boost)
-gtest_discover_tests(test_colmap_schemas DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(test_colmap_schemas DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "${FEATUREBOOSTER_TEST_ENVIRONMENT}")
+
+# The script and Python tests above start the build's binaries too.
+get_directory_property(FEATUREBOOSTER_SCRIPT_TESTS TESTS)
+set_tests_properties(${FEATUREBOOSTER_SCRIPT_TESTS} PROPERTIES ENVIRONMENT "${FEATUREBOOSTER_TEST_ENVIRONMENT}")

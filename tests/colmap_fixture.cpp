@@ -1,6 +1,5 @@
 #include "colmap_fixture.hpp"
 
-#include <sqlite3.h>
 #include <unistd.h>
 
 #include <filesystem>
@@ -11,8 +10,8 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "featurebooster/config.hpp"
-#include "featurebooster/error.hpp"
+#include "featurebooster/core/config.hpp"
+#include "featurebooster/core/error.hpp"
 
 namespace fbtest {
 
@@ -138,17 +137,7 @@ std::string self_made_sift_model(const std::string& dir, const std::string& base
   return path;
 }
 
-void exec_sql(const std::string& db_path, const std::string& sql) {
-  sqlite3* h = nullptr;
-  char* message = nullptr;
-  const bool ok = sqlite3_open(db_path.c_str(), &h) == SQLITE_OK &&
-                  sqlite3_exec(h, sql.c_str(), nullptr, nullptr, &message) == SQLITE_OK;
-  if (!ok)
-    ADD_FAILURE() << db_path << ": " << (message != nullptr ? message : "cannot open") << " in "
-                  << sql;
-  sqlite3_free(message);
-  sqlite3_close(h);
-}
+void exec_sql(const std::string& db_path, const std::string& sql) { Sql(db_path).exec(sql); }
 
 std::map<fb::image_t, fb::DescriptorBlob> all_descriptors(const std::string& db_path) {
   const fb::ColmapDatabase db(db_path, fb::ColmapDatabase::Mode::kReadOnly);

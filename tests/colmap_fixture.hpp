@@ -4,8 +4,9 @@
 #include <vector>
 
 #include "colmap_version.hpp"
-#include "featurebooster/colmap_database.hpp"
-#include "featurebooster/weights.hpp"
+#include "featurebooster/colmap/database.hpp"
+#include "featurebooster/core/weights.hpp"
+#include "sql_connection.hpp"
 #include "test_support.hpp"
 
 namespace fbtest {

@@ -10,7 +10,7 @@ set(common --image_path ${IMAGES} --model_config ORB+Boost-B --batch_size 2 --wa
            --max_num_features 500 --num_threads 1 --seed 5)
 include(${CMAKE_CURRENT_LIST_DIR}/trainer_test_functions.cmake)
 
-run_trainer(0 --work_path ${WORK_DIR}/a --multiview_path ${SCENES}/castle-P30 --multiview_holdout 8
+run_trainer(0 --workspace_path ${WORK_DIR}/a --multiview_path ${SCENES}/castle-P30 --multiview_holdout 8
             --multiview_scale 0.2 --multiview_fraction 1 --steps 2 --validate_every 2
             --output_path ${WORK_DIR}/a.safetensors)
 if(NOT output MATCHES "castle-P30: ([0-9]+) real training pairs; images 0022.jpg to 0029.jpg held out")
@@ -26,14 +26,14 @@ if(NOT EXISTS ${WORK_DIR}/a.safetensors)
   message(FATAL_ERROR "no model written")
 endif()
 
-run_trainer(0 --work_path ${WORK_DIR}/b --init ${WORK_DIR}/a.safetensors --validate_only
+run_trainer(0 --workspace_path ${WORK_DIR}/b --init_path ${WORK_DIR}/a.safetensors --validate_only
             --multiview_scale 0.2 --multiview_validation_path ${SCENES}/entry-P10)
 if(NOT output MATCHES "entry-P10: ([1-9][0-9]*) real validation pairs" OR
    NOT output MATCHES "validation MMA@3 at the start [0-9.]+; real pairs MMA@3")
   message(FATAL_ERROR "--validate_only did not validate on entry-P10's pairs")
 endif()
 
-run_trainer(1 --work_path ${WORK_DIR}/a --multiview_path ${SCENES}/castle-P30 --multiview_holdout 8
+run_trainer(1 --workspace_path ${WORK_DIR}/a --multiview_path ${SCENES}/castle-P30 --multiview_holdout 8
             --multiview_fraction 1 --steps 2 --multiview_scale 0.25
             --output_path ${WORK_DIR}/c.safetensors)
 if(NOT output MATCHES "was made with .* this run asks for")

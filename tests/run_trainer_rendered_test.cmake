@@ -7,7 +7,7 @@ set(common --image_path ${IMAGES} --model_config ORB+Boost-B --batch_size 2 --wa
            --validate_every 2)
 include(${CMAKE_CURRENT_LIST_DIR}/trainer_test_functions.cmake)
 
-run_trainer(0 --work_path ${WORK_DIR}/a --rendered_scenes 2 --rendered_views 3
+run_trainer(0 --workspace_path ${WORK_DIR}/a --rendered_scenes 2 --rendered_views 3
             --output_path ${WORK_DIR}/a.safetensors)
 if(NOT output MATCHES "([0-9]+) rendered training pairs from 2 scenes")
   message(FATAL_ERROR "no rendered training pairs reported")
@@ -27,12 +27,12 @@ if(EXISTS ${WORK_DIR}/a/rendered/0001.part OR NOT EXISTS ${WORK_DIR}/a.safetenso
 endif()
 
 # The scenes are reused, not rendered again; other settings are refused.
-run_trainer(0 --work_path ${WORK_DIR}/a --rendered_scenes 2 --rendered_views 3
+run_trainer(0 --workspace_path ${WORK_DIR}/a --rendered_scenes 2 --rendered_views 3
             --output_path ${WORK_DIR}/b.safetensors)
 if(output MATCHES "rendering scene")
   message(FATAL_ERROR "cached scenes were rendered again")
 endif()
-run_trainer(1 --work_path ${WORK_DIR}/a --rendered_scenes 2 --rendered_views 4
+run_trainer(1 --workspace_path ${WORK_DIR}/a --rendered_scenes 2 --rendered_views 4
             --output_path ${WORK_DIR}/c.safetensors)
 if(NOT output MATCHES "was made with .* this run asks for")
   message(FATAL_ERROR "scenes rendered with other settings were not refused")

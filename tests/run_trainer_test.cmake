@@ -4,7 +4,7 @@ file(REMOVE_RECURSE "${WORK_DIR}")
 set(common --image_path ${IMAGES} --model_config ORB+Boost-B --batch_size 2 --warmup 2
            --pairs_per_image 1 --max_num_features 300 --validate_every 4 --num_threads 1 --seed 5)
 function(train name steps)
-  execute_process(COMMAND ${TRAIN} ${common} --work_path ${WORK_DIR}/${name} --steps ${steps}
+  execute_process(COMMAND ${TRAIN} ${common} --workspace_path ${WORK_DIR}/${name} --steps ${steps}
                           --output_path ${WORK_DIR}/${name}.safetensors ${ARGN}
                   RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE out)
   message(STATUS "${out}")
@@ -25,30 +25,39 @@ foreach(other b c)
   endif()
 endforeach()
 
-# --init M.safetensors starts from a trained model: with no steps, it comes out unchanged.
-train(d 0 --init ${WORK_DIR}/a.safetensors)
+# --init_path M.safetensors starts from a trained model: with no steps, it comes out unchanged.
+# So does 0.1.0's spelling (--init M.safetensors, --work_path), with a note for each.
+train(d 0 --init_path ${WORK_DIR}/a.safetensors)
 file(SHA256 ${WORK_DIR}/a.safetensors want)
 file(SHA256 ${WORK_DIR}/d.safetensors got)
 if(NOT want STREQUAL got)
-  message(FATAL_ERROR "--init a.safetensors with 0 steps changed the weights")
+  message(FATAL_ERROR "--init_path a.safetensors with 0 steps changed the weights")
+endif()
+execute_process(COMMAND ${TRAIN} ${common} --work_path ${WORK_DIR}/d-old --steps 0
+                        --output_path ${WORK_DIR}/d-old.safetensors --init ${WORK_DIR}/a.safetensors
+                RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE out)
+file(SHA256 ${WORK_DIR}/d-old.safetensors got)
+if(NOT rc EQUAL 0 OR NOT want STREQUAL got OR NOT out MATCHES "note: --work_path is deprecated"
+   OR NOT out MATCHES "note: --init with a model file is deprecated")
+  message(FATAL_ERROR "0.1.0's --work_path and --init FILE: (${rc}) ${out}")
 endif()
 # Distillation runs with a teacher (here the model itself, binary of as many bits), alongside the
 # precision and false-match terms, and the teacher and its weight come together or not at all.
-train(t 2 --init ${WORK_DIR}/a.safetensors --teacher ${WORK_DIR}/a.safetensors --distill_weight 1
+train(t 2 --init_path ${WORK_DIR}/a.safetensors --teacher_path ${WORK_DIR}/a.safetensors --distill_weight 1
       --precision_weight 1 --false_match_weight 1)
-foreach(half "--teacher;${WORK_DIR}/a.safetensors" "--distill_weight;1")
-  execute_process(COMMAND ${TRAIN} ${common} --work_path ${WORK_DIR}/t --steps 1
+foreach(half "--teacher_path;${WORK_DIR}/a.safetensors" "--distill_weight;1")
+  execute_process(COMMAND ${TRAIN} ${common} --workspace_path ${WORK_DIR}/t --steps 1
                           --output_path ${WORK_DIR}/t.safetensors ${half}
                   RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE out)
-  if(rc EQUAL 0 OR NOT out MATCHES "--teacher and --distill_weight go together")
+  if(rc EQUAL 0 OR NOT out MATCHES "--teacher_path and --distill_weight go together")
     message(FATAL_ERROR "${half} alone: expected a clear error, got (${rc}) ${out}")
   endif()
 endforeach()
-foreach(bad "bogus;--init is raw, sqrt, random or a .safetensors model"
+foreach(bad "bogus;--init is raw, sqrt or random"
             "sqrt;a square-root start needs non-negative")
   list(GET bad 0 init)
   list(GET bad 1 expected)
-  execute_process(COMMAND ${TRAIN} ${common} --work_path ${WORK_DIR}/e --steps 1
+  execute_process(COMMAND ${TRAIN} ${common} --workspace_path ${WORK_DIR}/e --steps 1
                           --output_path ${WORK_DIR}/e.safetensors --init ${init}
                   RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE out)
   if(rc EQUAL 0 OR NOT out MATCHES "${expected}")
@@ -56,15 +65,23 @@ foreach(bad "bogus;--init is raw, sqrt, random or a .safetensors model"
   endif()
 endforeach()
 
+# Switches take nothing, or 0, 1, true, false; 7 is refused before anything runs.
+execute_process(COMMAND ${TRAIN} ${common} --workspace_path ${WORK_DIR}/sw --steps 1
+                        --output_path ${WORK_DIR}/sw.safetensors --symmetric=7
+                RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE out)
+if(rc EQUAL 0 OR NOT out MATCHES "--symmetric: 7 not in" OR EXISTS ${WORK_DIR}/sw)
+  message(FATAL_ERROR "--symmetric=7: expected a clear error, got (${rc}) ${out}")
+endif()
+
 # A work folder's cached warps belong to their seed: another seed must not reuse them.
 list(FIND common --seed at)
 math(EXPR value_at "${at} + 1")
 set(reseeded ${common})
 list(REMOVE_AT reseeded ${at} ${value_at})
-execute_process(COMMAND ${TRAIN} ${reseeded} --work_path ${WORK_DIR}/a --steps 1 --seed 6
+execute_process(COMMAND ${TRAIN} ${reseeded} --workspace_path ${WORK_DIR}/a --steps 1 --seed 6
                         --output_path ${WORK_DIR}/f.safetensors
                 RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE out)
-if(rc EQUAL 0 OR NOT out MATCHES "was made with .*use another --work_path")
+if(rc EQUAL 0 OR NOT out MATCHES "was made with .*use another --workspace_path")
   message(FATAL_ERROR "another seed on a cached work folder: expected a clear error, got (${rc}) ${out}")
 endif()
 
@@ -72,7 +89,7 @@ endif()
 find_program(COLMAP colmap)
 if(COLMAP)
   set(sift --image_path ${IMAGES} --model_config SIFT+Boost-F --pairs_per_image 1 --steps 0
-           --num_threads 1 --seed 5 --work_path ${WORK_DIR}/g --output_path ${WORK_DIR}/g.safetensors)
+           --num_threads 1 --seed 5 --workspace_path ${WORK_DIR}/g --output_path ${WORK_DIR}/g.safetensors)
   execute_process(COMMAND ${TRAIN} ${sift} --max_num_features 300
                   RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE out)
   if(NOT rc EQUAL 0)
@@ -80,14 +97,14 @@ if(COLMAP)
   endif()
   execute_process(COMMAND ${TRAIN} ${sift} --max_num_features 400
                   RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE out)
-  if(rc EQUAL 0 OR NOT out MATCHES "sift_max_num_features.:300.*use another --work_path")
+  if(rc EQUAL 0 OR NOT out MATCHES "sift_max_num_features.:300.*use another --workspace_path")
     message(FATAL_ERROR "another SIFT feature count: expected a clear error, got (${rc}) ${out}")
   endif()
 endif()
 
 # --validation_sequences: the trainer's validation MMA@3 of raw ORB on sequences written by
 # --write_sequences is eval_hpatches's (both to 5 decimals), and the boosted one runs.
-execute_process(COMMAND ${TRAIN} ${common} --work_path ${WORK_DIR}/s --write_sequences ${WORK_DIR}/seq
+execute_process(COMMAND ${TRAIN} ${common} --workspace_path ${WORK_DIR}/s --write_sequences_path ${WORK_DIR}/seq
                 RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE out)
 if(NOT rc EQUAL 0)
   message(FATAL_ERROR "--write_sequences failed (${rc}) ${out}")
@@ -97,7 +114,7 @@ string(REPEAT "128 128 128\n" 4096 grey)
 file(WRITE ${WORK_DIR}/seq/v_blank/1.ppm "P3\n64 64\n255\n${grey}")
 file(WRITE ${WORK_DIR}/seq/v_blank/2.ppm "P3\n64 64\n255\n${grey}")
 file(WRITE ${WORK_DIR}/seq/v_blank/H_1_2 "1 0 0\n0 1 0\n0 0 1\n")
-execute_process(COMMAND ${COLMAP_BOOST} eval_hpatches --root ${WORK_DIR}/seq --method orb
+execute_process(COMMAND ${COLMAP_BOOST} eval_hpatches --dataset_path ${WORK_DIR}/seq --method orb
                         --output_path ${WORK_DIR}/seq.json
                 RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE out)
 if(NOT rc EQUAL 0)
@@ -105,7 +122,7 @@ if(NOT rc EQUAL 0)
 endif()
 file(READ ${WORK_DIR}/seq.json report)
 string(JSON eval_mma3 GET "${report}" methods orb mma all 2)
-train(s 0 --validation_sequences ${WORK_DIR}/seq)
+train(s 0 --validation_sequences_path ${WORK_DIR}/seq)
 if(NOT trained MATCHES "validation MMA@3 of the raw descriptors ([0-9.e-]+)")
   message(FATAL_ERROR "no raw validation MMA@3 in: ${trained}")
 endif()

@@ -1,15 +1,15 @@
 // colmap_boost inside a real COLMAP workflow: databases written by the real colmap binary.
-#include <sqlite3.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <regex>
 
 #include "colmap_fixture.hpp"
-#include "featurebooster/colmap_steps.hpp"
-#include "featurebooster/eth_features.hpp"
+#include "featurebooster/colmap/eth_features.hpp"
+#include "featurebooster/colmap/steps.hpp"
 #include "featurebooster/featurebooster.hpp"
 
 namespace fb = featurebooster;
@@ -35,14 +35,7 @@ fb::RowMatrixXu8 as_u8(const fb::DescriptorBlob& b) {
 }
 
 std::int64_t count_rows(const std::string& db, const std::string& sql) {
-  sqlite3* h = nullptr;
-  sqlite3_open_v2(db.c_str(), &h, SQLITE_OPEN_READONLY, nullptr);
-  sqlite3_stmt* s = nullptr;
-  sqlite3_prepare_v2(h, sql.c_str(), -1, &s, nullptr);
-  const std::int64_t n = sqlite3_step(s) == SQLITE_ROW ? sqlite3_column_int64(s, 0) : -1;
-  sqlite3_finalize(s);
-  sqlite3_close(h);
-  return n;
+  return fbtest::Sql(db).integer(sql);
 }
 
 // The boosted blobs must be exactly what the library gives for the same inputs.
@@ -159,7 +152,10 @@ TEST_P(Colmap, FailureHalfwayLeavesTheDatabaseAsItWas) {
   fb::BoostDatabaseOptions o;
   o.database_path = db_;
   o.model = fbtest::self_made_sift_model(dir_, "SIFT+Boost-F");
-  o.fail_after_images = 2;
+  // A progress callback that throws cancels the boost after its writes, before the commit.
+  o.progress = [](std::size_t done, std::size_t) {
+    if (done >= 2) throw fb::Error("cancelled after " + std::to_string(done) + " images");
+  };
   o.num_threads = 1;
   EXPECT_THROW(fb::boost_database(o), fb::Error);
   const auto after = fbtest::all_descriptors(db_);
@@ -174,21 +170,54 @@ TEST_P(Colmap, FailureHalfwayLeavesTheDatabaseAsItWas) {
 
 TEST_P(Colmap, KilledBoostLeavesTheDatabaseWholeEitherWay) {
   const std::string model = fbtest::self_made_sift_model(dir_, "SIFT+Boost-F");
-  for (const char* delay : {"0.05", "0.15", "0.3", "0.6"}) {
-    const std::string db = fbtest::fresh_sift_database(dir_ + "/kill.db", binary());
-    fbtest::run_command("timeout -s KILL " + std::string(delay) + " " +
-                        fbtest::colmap_boost_path() + " boost --num_threads 1 --database_path " +
-                        db + " --model " + model);
+  // 60 copies of each image, so that the boost's write transaction lasts long enough for a kill
+  // to land inside it.
+  const std::string master = fbtest::fresh_sift_database(dir_ + "/kill-master.db", binary());
+  std::string copies;
+  for (const char* name : {"images", "keypoints", "descriptors"}) {
+    const std::string table = name;
+    copies += "CREATE TEMP TABLE base AS SELECT * FROM " + table + ";";
+    for (int k = 1; k < 60; ++k) {
+      const std::string n = std::to_string(k);
+      copies += "CREATE TEMP TABLE copy AS SELECT * FROM base; UPDATE copy SET image_id = " +
+                std::string("image_id + 1000 * ") + n +
+                (table == "images" ? ", name = name || '-" + n + "'" : "") + "; INSERT INTO " +
+                table + " SELECT * FROM copy; DROP TABLE copy;";
+    }
+    copies += "DROP TABLE base;";
+  }
+  fbtest::exec_sql(master, copies);
+  const auto originals = fbtest::all_descriptors(master);
+  ASSERT_EQ(originals.size(), 240U);
+  const std::string boost = " " + fbtest::colmap_boost_path() + " boost --num_threads 1 --model " +
+                            model + " --database_path ";
+  // How long a whole boost takes here; the kills land at fractions of it.
+  const std::string timed = dir_ + "/timed.db";
+  fs::copy_file(master, timed);
+  const auto start = std::chrono::steady_clock::now();
+  ASSERT_EQ(fbtest::run_command(boost.substr(1) + timed).status, 0);
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  int killed_inside = 0;  // kills that came after the first batch's writes, before the commit
+  for (const double fraction : {0.02, 0.3, 0.5, 0.7, 0.9}) {
+    const std::string db = dir_ + "/kill.db";
+    fs::remove(db);
+    fs::copy_file(master, db);
+    const auto r =
+        fbtest::run_command("timeout -s KILL " + std::to_string(fraction * seconds) + boost + db);
     EXPECT_EQ(
         count_rows(db, "SELECT COUNT(*) FROM pragma_integrity_check WHERE integrity_check = 'ok'"),
         1);
     const bool boosted = fb::ColmapDatabase(db, fb::ColmapDatabase::Mode::kReadOnly).is_boosted();
     const auto now = fbtest::all_descriptors(db);
-    for (const auto& [id, blob] : original_) {
+    for (const auto& [id, blob] : originals) {
       // Never a mixture: all original, or all boosted (float32 blobs of 512 bytes a row).
-      EXPECT_EQ(same_blob(now.at(id), blob), !boosted) << "delay " << delay << " image " << id;
+      EXPECT_EQ(same_blob(now.at(id), blob), !boosted) << "at " << fraction << " image " << id;
     }
+    if (!boosted && r.output.find("boost: ") != std::string::npos) ++killed_inside;
   }
+  EXPECT_GT(killed_inside, 0) << "no kill landed inside the write transaction (a whole boost took "
+                              << seconds << " s)";
 }
 
 TEST_P(Colmap, NewerSchemasAreReadAndPreserved) {
@@ -552,7 +581,8 @@ TEST(ColmapPipeline, ReconstructsTheBundledSceneWithSiftAndASelfMadeBooster) {
     const nlohmann::json s = nlohmann::json::parse(std::ifstream(w + "/s.json"));
     EXPECT_EQ(s["num_images"], 5);
     EXPECT_GE(s["num_reg_images"].get<int>(), 3) << model;
-    EXPECT_EQ(s["method"], model == "sift" ? "sift" : "SIFT+Boost-B");
+    // A .safetensors file is named by its stem, as in the evaluations' tables.
+    EXPECT_EQ(s["method"], model == "sift" ? "sift" : "SIFT+Boost-B-test");
     EXPECT_NE(r.output.find(" reg "), std::string::npos);  // the table row
   }
 }

@@ -1,6 +1,5 @@
 // Every COLMAP database schema from 3.8 to 4.1: databases in each layout (written from COLMAP's
 // database.cc of each release) are boosted, matched, exported, imported and restored.
-#include <sqlite3.h>
 
 #include <algorithm>
 #include <filesystem>
@@ -9,7 +8,7 @@
 #include <stdexcept>
 
 #include "colmap_fixture.hpp"
-#include "featurebooster/colmap_database.hpp"
+#include "featurebooster/colmap/database.hpp"
 
 namespace fb = featurebooster;
 namespace fs = std::filesystem;
@@ -58,44 +57,18 @@ std::string schema_of(const ColmapVersion& v) {
 }
 
 std::vector<std::string> columns(const std::string& db, const std::string& table) {
-  sqlite3* h = nullptr;
-  sqlite3_open_v2(db.c_str(), &h, SQLITE_OPEN_READONLY, nullptr);
-  sqlite3_stmt* s = nullptr;
-  sqlite3_prepare_v2(h, ("PRAGMA table_info(" + table + ")").c_str(), -1, &s, nullptr);
-  std::vector<std::string> names;
-  while (sqlite3_step(s) == SQLITE_ROW) {
-    names.emplace_back(reinterpret_cast<const char*>(sqlite3_column_text(s, 1)));
-  }
-  sqlite3_finalize(s);
-  sqlite3_close(h);
-  return names;
-}
-
-// The first column of the first row of `sql`, as text ("" when there is none).
-std::string query(const std::string& db, const std::string& sql) {
-  sqlite3* h = nullptr;
-  sqlite3_open_v2(db.c_str(), &h, SQLITE_OPEN_READONLY, nullptr);
-  sqlite3_stmt* s = nullptr;
-  sqlite3_prepare_v2(h, sql.c_str(), -1, &s, nullptr);
-  std::string out;
-  if (sqlite3_step(s) == SQLITE_ROW && sqlite3_column_text(s, 0) != nullptr) {
-    out = reinterpret_cast<const char*>(sqlite3_column_text(s, 0));
-  }
-  sqlite3_finalize(s);
-  sqlite3_close(h);
-  return out;
+  return fbtest::Sql(db).columns(table);
 }
 
 std::int64_t count(const std::string& db, const std::string& sql) {
-  const std::string n = query(db, sql);
-  return n.empty() ? -1 : std::stoll(n);
+  return fbtest::Sql(db).integer(sql);
 }
 
 // Every table's and index's CREATE statement, ours left out.
 std::string layout(const std::string& db) {
-  return query(db,
-               "SELECT group_concat(sql, ';') FROM (SELECT sql FROM sqlite_master WHERE name NOT "
-               "LIKE 'featurebooster%' ORDER BY name)");
+  return fbtest::Sql(db).text(
+      "SELECT group_concat(sql, ';') FROM (SELECT sql FROM sqlite_master WHERE name NOT "
+      "LIKE 'featurebooster%' ORDER BY name)");
 }
 
 // A database in `v`'s layout holding the features COLMAP 3.8 extracted into `source`, with a

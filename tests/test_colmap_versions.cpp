@@ -4,7 +4,7 @@
 
 #include "colmap_fixture.hpp"
 #include "colmap_runner.hpp"
-#include "featurebooster/error.hpp"
+#include "featurebooster/core/error.hpp"
 
 namespace fs = std::filesystem;
 

@@ -52,9 +52,9 @@ TEST(EvalHpatches, SyntheticSequencesGiveTheDocumentedJsonAndPlot) {
   const std::string root = synthetic_hpatches();
   const std::string dir = fbtest::temp_dir("eval_hpatches");
   const std::string model = fbtest::self_made_sift_model(dir, "SIFT+Boost-B");
-  const auto r =
-      colmap_boost("eval_hpatches --root " + root + " --method sift --method orb --method " +
-                   model + " --output_path " + dir + "/r.json --plot_path " + dir + "/mma.png");
+  const auto r = colmap_boost("eval_hpatches --dataset_path " + root +
+                              " --method sift --method orb --method " + model + " --output_path " +
+                              dir + "/r.json --plot_path " + dir + "/mma.png");
   ASSERT_EQ(r.status, 0) << r.output;
   const nlohmann::json j = nlohmann::json::parse(std::ifstream(dir + "/r.json"));
   EXPECT_EQ(j["thresholds"], nlohmann::json({1, 2, 3, 4, 5, 6, 7, 8, 9, 10}));
@@ -78,25 +78,35 @@ TEST(EvalHpatches, SyntheticSequencesGiveTheDocumentedJsonAndPlot) {
   EXPECT_GT(plot.cols, 1000);
 }
 
-TEST(EvalHpatches, MissingCategoryGivesAnEmptyListAndBadRootsAreRefused) {
+TEST(EvalHpatches, MissingCategoryGivesAnEmptyList) {
   FB_REQUIRE_SHARED("data/dev-eval/hpatches-style/v_boat");
   const std::string dir = fbtest::temp_dir("eval_boat");
   const auto r =
-      colmap_boost("eval_hpatches --root " + fbtest::shared_dir() +
+      colmap_boost("eval_hpatches --dataset_path " + fbtest::shared_dir() +
                    "/data/dev-eval/hpatches-style --method orb --output_path " + dir + "/r.json");
   ASSERT_EQ(r.status, 0) << r.output;
   const nlohmann::json j = nlohmann::json::parse(std::ifstream(dir + "/r.json"));
   EXPECT_TRUE(j["methods"]["orb"]["mma"]["illumination"].empty());
   EXPECT_EQ(j["methods"]["orb"]["mma"]["viewpoint"].size(), 10U);
   EXPECT_GT(j["methods"]["orb"]["mma"]["all"][2].get<double>(), 0.5);  // boat, MMA@3
+}
 
-  const auto empty = colmap_boost("eval_hpatches --root " + dir + " --method orb --output_path " +
-                                  dir + "/x.json");
+// Needs no data: refused before anything is extracted.
+TEST(EvalHpatches, FoldersWithoutSequencesAndUnknownMethodsAreRefused) {
+  const std::string dir = fbtest::temp_dir("eval_refused");
+  const auto empty = colmap_boost("eval_hpatches --dataset_path " + dir +
+                                  " --method orb --output_path " + dir + "/x.json");
   EXPECT_NE(empty.status, 0);
   EXPECT_NE(empty.output.find("no HPatches sequences"), std::string::npos) << empty.output;
-  const auto unknown =
-      colmap_boost("eval_hpatches --root " + dir + " --method surf --output_path x.json");
+  // A sequence the method would run on: the name is refused before any image is read.
+  fs::create_directories(dir + "/v_x");
+  for (const char* image : {"/v_x/1.png", "/v_x/2.png"}) fbtest::write_bytes(dir + image, "");
+  std::ofstream(dir + "/v_x/H_1_2") << "1 0 0\n0 1 0\n0 0 1\n";
+  const auto unknown = colmap_boost("eval_hpatches --dataset_path " + dir +
+                                    " --method surf --output_path " + dir + "/x.json");
   EXPECT_NE(unknown.status, 0);
+  EXPECT_NE(unknown.output.find("surf"), std::string::npos) << unknown.output;
+  EXPECT_FALSE(fs::exists(dir + "/x.json"));
 }
 
 TEST(EvalPairs, ScanNetPairsGiveAucsInTheDocumentedJson) {

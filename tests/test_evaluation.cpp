@@ -4,8 +4,8 @@
 #include <fstream>
 #include <random>
 
-#include "featurebooster/error.hpp"
-#include "featurebooster/evaluation.hpp"
+#include "featurebooster/core/error.hpp"
+#include "featurebooster/eval/evaluation.hpp"
 #include "test_support.hpp"
 
 namespace fb = featurebooster;

@@ -4,7 +4,6 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -16,7 +15,7 @@
 
 #include "fast/kernels.hpp"
 #include "fast/kernels_internal.hpp"
-#include "featurebooster/error.hpp"
+#include "featurebooster/core/error.hpp"
 
 namespace {
 
@@ -417,46 +416,6 @@ TEST(Kernels, IsaOverride) {
   EXPECT_TRUE(fast::isa_supported(Isa::kGeneric));
   for (const Precision p : kPrecisions) EXPECT_TRUE(fast::precision_supported(Isa::kGeneric, p));
   std::printf("best ISA: %s\n", fast::isa_name(best).c_str());
-}
-
-// Prints GFLOP/s of 2000-row layers, called in 256-row tiles as the network does; asserts
-// nothing (a tuning aid, not a benchmark gate).
-TEST(KernelThroughput, PrintsGflops) {
-  constexpr int kRows = 2000;
-  constexpr int kTile = 256;
-  const int shapes[][2] = {{128, 128}, {256, 256}, {256, 512}, {512, 256}};
-  std::printf("%-8s %-5s", "isa", "prec");
-  for (const auto& s : shapes) std::printf("  %4d->%-4d", s[0], s[1]);
-  std::printf("   GFLOP/s, 1 thread, %d rows\n", kRows);
-  for (const Isa isa : kIsas) {
-    for (const Precision p : kPrecisions) {
-      if (!fast::precision_supported(isa, p)) continue;
-      std::printf("%-8s %-5s", fast::isa_name(isa).c_str(), fast::precision_name(p).c_str());
-      for (const auto& s : shapes) {
-        const Case c{kRows, s[0], s[1], true, Residual::kNone};
-        const Data d = make_data(c, 7);
-        const PackedLinear w = fast::pack_linear(d.weight.data(), d.bias.data(), c.out, c.in, p);
-        std::vector<float> y(static_cast<std::size_t>(kRows) * d.y_stride);
-        double best = 1e30;
-        double total = 0.0;
-        for (int rep = 0; rep < 20 && (rep < 3 || total < 0.2); ++rep) {
-          const auto start = std::chrono::steady_clock::now();
-          for (int r = 0; r < kRows; r += kTile) {
-            fast::linear(isa, w, d.x.data() + static_cast<std::size_t>(r) * d.x_stride,
-                         std::min(kTile, kRows - r), d.x_stride,
-                         y.data() + static_cast<std::size_t>(r) * d.y_stride, d.y_stride,
-                         Activation::kReLU);
-          }
-          const double s_elapsed =
-              std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-          if (rep > 0) best = std::min(best, s_elapsed);  // rep 0 warms caches
-          total += s_elapsed;
-        }
-        std::printf("  %10.1f", 2.0 * kRows * c.in * c.out / best * 1e-9);
-      }
-      std::printf("\n");
-    }
-  }
 }
 
 }  // namespace

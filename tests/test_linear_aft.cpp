@@ -9,7 +9,7 @@
 #include <vector>
 
 #include "fast/kernels.hpp"
-#include "featurebooster/error.hpp"
+#include "featurebooster/core/error.hpp"
 
 namespace {
 

@@ -14,15 +14,15 @@
 #include <string>
 
 #include "fast/kernels.hpp"
-#include "featurebooster/error.hpp"
-#include "featurebooster/matcher.hpp"
+#include "featurebooster/core/error.hpp"
+#include "featurebooster/core/matcher.hpp"
 #include "test_support.hpp"
 
 namespace fb = featurebooster;
 
 namespace {
 
-// Mirrors kTileRows in src/matcher.cpp, to test sizes around the tile boundary.
+// Mirrors kTileRows in src/core/matcher.cpp, to test sizes around the tile boundary.
 constexpr Eigen::Index kTile = 256;
 
 using Distance = std::function<double(Eigen::Index, Eigen::Index)>;

@@ -9,8 +9,8 @@
 #include <optional>
 #include <random>
 
-#include "featurebooster/error.hpp"
-#include "featurebooster/multiview.hpp"
+#include "featurebooster/core/error.hpp"
+#include "featurebooster/eval/multiview.hpp"
 
 namespace fb = featurebooster;
 

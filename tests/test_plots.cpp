@@ -5,8 +5,8 @@
 #include <opencv2/imgcodecs.hpp>
 #include <tuple>
 
-#include "featurebooster/error.hpp"
-#include "featurebooster/plots.hpp"
+#include "featurebooster/core/error.hpp"
+#include "featurebooster/eval/plots.hpp"
 #include "test_support.hpp"
 
 namespace fb = featurebooster;

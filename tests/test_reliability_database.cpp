@@ -2,7 +2,6 @@
 // names, two processes on one database, the order of effects, featureless images, damaged
 // tables. Databases come from the real `colmap feature_extractor`; concurrent cases run real
 // colmap_boost processes, made deterministic by a write lock the test holds.
-#include <sqlite3.h>
 
 #include <chrono>
 #include <cstring>
@@ -13,9 +12,9 @@
 #include <thread>
 
 #include "colmap_fixture.hpp"
-#include "featurebooster/colmap_steps.hpp"
-#include "featurebooster/eth_features.hpp"
-#include "featurebooster/feature_files.hpp"
+#include "featurebooster/colmap/eth_feature_matrix.hpp"
+#include "featurebooster/colmap/eth_features.hpp"
+#include "featurebooster/colmap/steps.hpp"
 #include "featurebooster/featurebooster.hpp"
 
 namespace fb = featurebooster;
@@ -27,36 +26,7 @@ fbtest::CommandResult colmap_boost(const std::string& args) {
   return fbtest::run_command(fbtest::colmap_boost_path() + " " + args);
 }
 
-// A connection of the test's own, to damage a database or to hold its write lock.
-class Sql {
- public:
-  explicit Sql(const std::string& path) {
-    EXPECT_EQ(sqlite3_open_v2(path.c_str(), &db_, SQLITE_OPEN_READWRITE, nullptr), SQLITE_OK);
-    sqlite3_busy_timeout(db_, 60000);
-  }
-  ~Sql() { sqlite3_close(db_); }
-  Sql(const Sql&) = delete;
-  Sql& operator=(const Sql&) = delete;
-  void exec(const std::string& sql) {
-    char* message = nullptr;
-    const int rc = sqlite3_exec(db_, sql.c_str(), nullptr, nullptr, &message);
-    EXPECT_EQ(rc, SQLITE_OK) << sql << ": " << (message != nullptr ? message : "");
-    sqlite3_free(message);
-  }
-  std::string text(const std::string& sql) {
-    sqlite3_stmt* s = nullptr;
-    sqlite3_prepare_v2(db_, sql.c_str(), -1, &s, nullptr);
-    std::string out;
-    if (sqlite3_step(s) == SQLITE_ROW && sqlite3_column_text(s, 0) != nullptr) {
-      out = reinterpret_cast<const char*>(sqlite3_column_text(s, 0));
-    }
-    sqlite3_finalize(s);
-    return out;
-  }
-
- private:
-  sqlite3* db_ = nullptr;
-};
+using fbtest::Sql;
 
 // Every row of a table as text (blobs as hex), to compare a table before and after.
 std::string dump(const std::string& db, const std::string& table) {
@@ -238,7 +208,8 @@ TEST(ReliabilityFeatureless, BlankImagesAreBoostedMatchedExportedAndRestored) {
   const std::string db = dir + "/database.db";
   ASSERT_EQ(fbtest::run_command("QT_QPA_PLATFORM=offscreen colmap feature_extractor "
                                 "--database_path " +
-                                db + " --image_path " + dir + "/images --SiftExtraction.use_gpu 0")
+                                db + " --image_path " + dir +
+                                "/images --SiftExtraction.use_gpu 0 --SiftExtraction.num_threads 1")
                 .status,
             0);
   const auto original = fbtest::all_descriptors(db);

@@ -4,8 +4,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <featurebooster/error.hpp>
-#include <featurebooster/multiview.hpp>
+#include <featurebooster/core/error.hpp>
+#include <featurebooster/eval/multiview.hpp>
 #include <featurebooster_train/scene_renderer.hpp>
 #include <filesystem>
 #include <opencv2/imgcodecs.hpp>

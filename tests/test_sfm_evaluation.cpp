@@ -8,8 +8,8 @@
 #include <random>
 
 #include "colmap_fixture.hpp"
-#include "featurebooster/error.hpp"
-#include "featurebooster/sfm_evaluation.hpp"
+#include "featurebooster/core/error.hpp"
+#include "featurebooster/eval/sfm_evaluation.hpp"
 
 namespace fb = featurebooster;
 namespace fs = std::filesystem;

@@ -14,7 +14,7 @@
 #include <regex>
 #include <typeinfo>
 
-#include "featurebooster/error.hpp"
+#include "featurebooster/core/error.hpp"
 #include "file_io.hpp"
 #include "zip_archive.hpp"
 

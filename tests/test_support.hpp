@@ -9,8 +9,8 @@
 #include <utility>
 #include <vector>
 
-#include "featurebooster/types.hpp"
-#include "featurebooster/weights.hpp"
+#include "featurebooster/core/types.hpp"
+#include "featurebooster/core/weights.hpp"
 
 namespace fbtest {
 

@@ -2,11 +2,9 @@ add_executable(colmap_boost
   main.cpp
   bench_command.cpp
   boost_image_command.cpp
-  cli_options.cpp
   convert_command.cpp
   database_commands.cpp
   draw_matches_command.cpp
-  eval_features.cpp
   eval_hpatches_command.cpp
   eval_multiview_command.cpp
   eval_pairs_command.cpp
@@ -17,7 +15,7 @@ add_executable(colmap_boost
   pipeline_command.cpp
   torch_baseline.cpp)
 target_compile_definitions(colmap_boost PRIVATE FEATUREBOOSTER_VERSION="${PROJECT_VERSION}")
-target_link_libraries(colmap_boost PRIVATE featurebooster featurebooster_colmap_runner opencv_imgcodecs opencv_imgproc
+target_link_libraries(colmap_boost PRIVATE featurebooster featurebooster_app_common opencv_imgcodecs opencv_imgproc
                       CLI11::CLI11 featurebooster_warnings ${CMAKE_DL_LIBS})
 
 # bench --backend libtorch: a module colmap_boost loads only for that backend.

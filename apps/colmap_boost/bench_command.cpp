@@ -7,7 +7,9 @@
 #include <memory>
 #include <random>
 #include <sstream>
+#include <thread>
 
+#include "cli_options.hpp"
 #include "commands.hpp"
 #include "json_output.hpp"
 #include "torch_baseline.hpp"
@@ -181,13 +183,17 @@ void add_bench_command(CLI::App& app) {
   cmd->add_option("--repeats", opts->repeats, "Timed runs per count")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
-  cmd->add_option("--num_threads", opts->num_threads, "Threads for one boost")
-      ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+  add_num_threads_option(cmd, opts->num_threads, "Threads for one boost (0: one per core)");
   cmd->add_option("--backend", opts->backends,
                   "Backends, comma-separated: reference, fast, int8, bf16, libtorch")
       ->delimiter(',')
       ->capture_default_str();
   cmd->add_option("--output_path", opts->output_path, "Write the results as JSON");
-  cmd->callback([opts] { run_bench(*opts); });
+  cmd->callback([opts] {
+    // 0 is one per core, as everywhere; the reports and LibTorch want the count.
+    if (opts->num_threads == 0) {
+      opts->num_threads = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+    }
+    run_bench(*opts);
+  });
 }

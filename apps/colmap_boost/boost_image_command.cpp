@@ -5,6 +5,7 @@
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "cli_options.hpp"
 #include "commands.hpp"
 
 namespace {
@@ -87,11 +88,7 @@ void add_boost_image_command(CLI::App& app) {
   cmd->add_option("--image_path", opts->image_path, "Image to read")
       ->required()
       ->check(CLI::ExistingFile);
-  cmd->add_option("--model", opts->model,
-                  "Registry name (its installed weights), .safetensors, .pth or JSON configuration")
-      ->required();
-  cmd->add_option("--model_config", opts->model_config,
-                  "Registry name or JSON configuration for a .pth not named after one");
+  add_model_options(cmd, opts->model, opts->model_config);
   cmd->add_option("--output_path", opts->output_path,
                   "Folder receiving keypoints/NAME.bin and descriptors/NAME.bin")
       ->required();

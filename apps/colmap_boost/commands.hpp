@@ -1,7 +1,7 @@
 #pragma once
 
 #include <CLI/CLI.hpp>
-#include <featurebooster/colmap_steps.hpp>
+#include <featurebooster/colmap/steps.hpp>
 
 // Each verb registers its options and its callback on the top-level app (main.cpp adds them in
 // alphabetical order, which --help lists).

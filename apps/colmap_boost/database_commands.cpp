@@ -20,16 +20,11 @@ void add_boost_command(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand(
       "boost", "Boost the SIFT descriptors of a COLMAP database (one transaction; originals kept)");
   add_database_option(cmd, o->database_path);
-  cmd->add_option("--model", o->model,
-                  "Registry name, .safetensors, authors' .pth or JSON configuration")
-      ->required();
-  cmd->add_option("--model_config", o->model_config,
-                  "Registry name or JSON configuration for a .pth not named after one");
+  add_model_options(cmd, o->model, o->model_config);
   cmd->add_option("--output_database_path", o->output_database_path,
                   "Write the boosted database here and leave the input untouched");
   add_num_threads_option(cmd, o->num_threads);
-  cmd->add_option("--backend", o->backend, "Engine: fast, bf16, int8 or reference")
-      ->capture_default_str();
+  add_backend_option(cmd, o->backend);
   cmd->callback([o] {
     o->progress = progress_printer("boost", "images");
     const fb::BoostDatabaseSummary s = fb::boost_database(*o);

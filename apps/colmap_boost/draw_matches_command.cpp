@@ -1,6 +1,6 @@
-#include <featurebooster/error.hpp>
-#include <featurebooster/evaluation.hpp>
-#include <featurebooster/plots.hpp>
+#include <featurebooster/core/error.hpp>
+#include <featurebooster/eval/evaluation.hpp>
+#include <featurebooster/eval/plots.hpp>
 #include <filesystem>
 #include <iostream>
 #include <opencv2/imgcodecs.hpp>
@@ -53,7 +53,8 @@ void run_draw(DrawOptions o) {
   const fs::path a(o.image_path1), b(o.image_path2);
   const EvalFeatures f1 = method.features(a.parent_path().string(), a.filename().string(), sift);
   const EvalFeatures f2 = method.features(b.parent_path().string(), b.filename().string(), sift);
-  const fb::MatchList m = match_features(f1, f2, method.default_match_options());
+  const fb::MatchList m =
+      fb::match_descriptors(f1.descriptors, f2.descriptors, method.default_match_options());
 
   std::vector<int> correct;
   std::vector<double> errors;

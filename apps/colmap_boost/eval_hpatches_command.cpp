@@ -1,12 +1,13 @@
 #include <chrono>
-#include <featurebooster/error.hpp>
-#include <featurebooster/evaluation.hpp>
-#include <featurebooster/plots.hpp>
+#include <featurebooster/core/error.hpp>
+#include <featurebooster/eval/evaluation.hpp>
+#include <featurebooster/eval/plots.hpp>
 #include <fstream>
 #include <iomanip>
 #include <iostream>
 #include <nlohmann/json.hpp>
 
+#include "cli_options.hpp"
 #include "commands.hpp"
 #include "eval_features.hpp"
 #include "json_output.hpp"
@@ -17,7 +18,7 @@ namespace {
 namespace fb = featurebooster;
 
 struct HpatchesOptions {
-  std::string root;
+  std::string dataset_path;
   std::vector<std::string> methods;
   std::string output_path;
   std::string plot_path;
@@ -47,13 +48,11 @@ std::vector<double> as_vector(const nlohmann::json& a) {
 
 void run_hpatches(const HpatchesOptions& o) {
   const auto start = std::chrono::steady_clock::now();
-  const std::vector<fb::HpatchesSequence> sequences = fb::read_hpatches_sequences(o.root);
+  const std::vector<fb::HpatchesSequence> sequences = fb::read_hpatches_sequences(o.dataset_path);
   std::vector<EvalMethod> methods;
   for (const auto& m : o.methods) methods.emplace_back(m);  // bad names fail before extracting
   SiftCache sift(extraction_options(o.extraction));
   const std::vector<double> thresholds = fb::mma_thresholds();
-  fb::MatchOptions mutual;
-  mutual.cross_check = true;  // the protocol: mutual nearest neighbours, no ratio test
 
   nlohmann::json results = {{"thresholds", {1, 2, 3, 4, 5, 6, 7, 8, 9, 10}},
                             {"methods", nlohmann::json::object()}};
@@ -72,12 +71,12 @@ void run_hpatches(const HpatchesOptions& o) {
         const EvalFeatures other = method.features(seq.path, seq.images[k], sift);
         features += static_cast<double>(other.keypoints.rows());
         ++images;
-        const fb::MatchList m = match_features(reference, other, mutual);
-        matches += static_cast<double>(m.size());
-        const std::vector<double> acc = fb::match_accuracy(reference.keypoints, other.keypoints, m,
-                                                           seq.homographies[k - 1], thresholds);
-        all.add(acc);
-        (seq.illumination ? illumination : viewpoint).add(acc);
+        const fb::HpatchesPairAccuracy pair =
+            fb::hpatches_pair_accuracy(reference.keypoints, reference.descriptors, other.keypoints,
+                                       other.descriptors, seq.homographies[k - 1], thresholds);
+        matches += static_cast<double>(pair.num_matches);
+        all.add(pair.accuracy);
+        (seq.illumination ? illumination : viewpoint).add(pair.accuracy);
       }
       std::cerr << "eval_hpatches: " << method.name() << ": " << s + 1 << " / " << sequences.size()
                 << " sequences\n";
@@ -115,8 +114,8 @@ void add_eval_hpatches_command(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand(
       "eval_hpatches",
       "Mean matching accuracy at 1..10 px on HPatches-layout sequences (D2-Net protocol)");
-  cmd->add_option("--root", o->root, "Folder of sequences i_* and v_* (images 1..N, H_1_k)")
-      ->required()
+  add_renamed_option(cmd, "--dataset_path", "--root", o->dataset_path,
+                     "Folder of sequences i_* and v_* (images 1..N, H_1_k)", true)
       ->check(CLI::ExistingDirectory);
   add_methods_and_results_options(cmd, o->methods, o->output_path);
   cmd->add_option("--plot_path", o->plot_path, "MMA curves as PNG");

@@ -1,9 +1,9 @@
 // eval_multiview: matching accuracy on real pairs of a scene with known cameras, where
 // homographies do not hold (parallax, occlusion, foreshortening).
 #include <chrono>
-#include <featurebooster/error.hpp>
-#include <featurebooster/geometry.hpp>
-#include <featurebooster/multiview.hpp>
+#include <featurebooster/core/error.hpp>
+#include <featurebooster/core/recipes.hpp>
+#include <featurebooster/eval/multiview.hpp>
 #include <iostream>
 #include <nlohmann/json.hpp>
 
@@ -86,7 +86,7 @@ void run_multiview(const MultiviewOptions& o) {
           fb::multiview_labels(scene.cameras[p.first], a.keypoints, depths[p.first],
                                scene.cameras[p.second], b.keypoints, depths[p.second], {}, &known);
       const fb::JudgedMatches j =
-          fb::judge_matches(match_features(a, b, mutual), known,
+          fb::judge_matches(fb::match_descriptors(a.descriptors, b.descriptors, mutual), known,
                             [&](std::uint32_t r, std::uint32_t c) { return l(r, c); });
       accuracy += j.accuracy();
       correct += static_cast<double>(j.correct);

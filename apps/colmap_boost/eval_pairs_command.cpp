@@ -1,6 +1,6 @@
 #include <chrono>
-#include <featurebooster/error.hpp>
-#include <featurebooster/evaluation.hpp>
+#include <featurebooster/core/error.hpp>
+#include <featurebooster/eval/evaluation.hpp>
 #include <fstream>
 #include <iomanip>
 #include <iostream>
@@ -66,7 +66,7 @@ void run_pairs(const PairsOptions& o) {
     for (const auto& p : pairs) {
       const EvalFeatures& f0 = features.at(p.name0);
       const EvalFeatures& f1 = features.at(p.name1);
-      const fb::MatchList m = match_features(f0, f1, options);
+      const fb::MatchList m = fb::match_descriptors(f0.descriptors, f1.descriptors, options);
       const fb::PoseEstimate est = fb::estimate_relative_pose(
           matched_points(f0, m, 0), matched_points(f1, m, 1), p.K0, p.K1, o.ransac_threshold_px);
       errors.push_back(est.ok ? fb::relative_pose_error(p.T_0to1, est.R, est.t).max() : 180.0);

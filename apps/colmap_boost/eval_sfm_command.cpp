@@ -1,5 +1,5 @@
-#include <featurebooster/error.hpp>
-#include <featurebooster/sfm_evaluation.hpp>
+#include <featurebooster/core/error.hpp>
+#include <featurebooster/eval/sfm_evaluation.hpp>
 #include <filesystem>
 #include <iomanip>
 #include <iostream>

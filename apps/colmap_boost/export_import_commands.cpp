@@ -1,4 +1,4 @@
-#include <featurebooster/eth_features.hpp>
+#include <featurebooster/colmap/eth_features.hpp>
 #include <iostream>
 
 #include "commands.hpp"

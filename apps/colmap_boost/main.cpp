@@ -1,6 +1,4 @@
-#include <exception>
-#include <iostream>
-
+#include "cli_options.hpp"
 #include "commands.hpp"
 
 int main(int argc, char** argv) {
@@ -24,13 +22,5 @@ int main(int argc, char** argv) {
   add_models_command(app);
   add_pipeline_command(app);
   add_restore_command(app);
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    return app.exit(e);
-  } catch (const std::exception& e) {
-    std::cerr << "error: " << e.what() << '\n';
-    return 1;
-  }
-  return 0;
+  return run_command_line(app, argc, argv);
 }

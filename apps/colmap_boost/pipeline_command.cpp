@@ -1,4 +1,4 @@
-#include <featurebooster/colmap_database.hpp>
+#include <featurebooster/colmap/database.hpp>
 #include <featurebooster/featurebooster.hpp>
 #include <filesystem>
 #include <fstream>
@@ -10,6 +10,7 @@
 #include "cli_progress.hpp"
 #include "colmap_runner.hpp"
 #include "commands.hpp"
+#include "eval_features.hpp"
 #include "json_output.hpp"
 
 namespace {
@@ -22,8 +23,8 @@ struct PipelineOptions {
   std::string workspace_path;
   std::string model;
   std::string model_config;
-  std::string database_path;  // start from this database instead of extracting
-  std::string output_path;    // statistics JSON (default: WORKSPACE/stats.json)
+  std::string input_database_path;  // start from this database instead of extracting
+  std::string output_path;          // statistics JSON (default: WORKSPACE/stats.json)
   std::string match_type = "exhaustive";
   std::string match_list_path;
   std::string feature_extractor_args;
@@ -126,13 +127,14 @@ void run_pipeline(const PipelineOptions& o) {
   fs::create_directories(sparse);
   const std::string threads = std::to_string(o.num_threads > 0 ? o.num_threads : -1);
   const bool raw = o.model == "sift" || o.model == "rootsift";
-  // Fail on a bad model before minutes of extraction; name rows by the configuration.
+  // Fail on a bad model before minutes of extraction; rows name our models and the authors' apart.
   const std::string method =
-      raw ? o.model : fb::Booster::load(o.model, o.model_config).config().name;
+      raw ? o.model
+          : model_label(o.model, fb::Booster::load(o.model, o.model_config).config().name);
 
-  if (!o.database_path.empty()) {
-    fb::copy_database(o.database_path, db);
-    std::cerr << "pipeline: using features of " << o.database_path << '\n';
+  if (!o.input_database_path.empty()) {
+    fb::copy_database(o.input_database_path, db);
+    std::cerr << "pipeline: using features of " << o.input_database_path << '\n';
   } else {
     std::cerr << "pipeline: colmap feature_extractor\n";
     std::vector<std::string> args = {"--database_path",
@@ -206,14 +208,10 @@ void add_pipeline_command(CLI::App& app) {
   cmd->add_option("--workspace_path", o->workspace_path,
                   "Folder for database.db, sparse/, colmap.log, stats.json")
       ->required();
-  cmd->add_option("--model", o->model,
-                  "sift, rootsift, a registry name, .safetensors, .pth or JSON configuration")
-      ->required();
-  cmd->add_option("--model_config", o->model_config, "Configuration for a .pth");
-  cmd->add_option("--backend", o->backend, "Engine: fast, bf16, int8 or reference")
-      ->capture_default_str();
-  cmd->add_option("--database_path", o->database_path,
-                  "Start from this database's features (copied) instead of extracting");
+  add_model_options(cmd, o->model, o->model_config, "sift, rootsift, ");
+  add_backend_option(cmd, o->backend);
+  add_renamed_option(cmd, "--input_database_path", "--database_path", o->input_database_path,
+                     "Start from this database's features (copied) instead of extracting", false);
   cmd->add_option("--output_path", o->output_path,
                   "Statistics JSON (default WORKSPACE/stats.json)");
   cmd->add_option("--match_type", o->match_type, "exhaustive or pairs")

@@ -1,8 +1,8 @@
 #pragma once
 
-#include <featurebooster/config.hpp>
-#include <featurebooster/types.hpp>
-#include <featurebooster/weights.hpp>
+#include <featurebooster/core/config.hpp>
+#include <featurebooster/core/types.hpp>
+#include <featurebooster/core/weights.hpp>
 #include <memory>
 
 // The LibTorch baseline of `bench --backend libtorch`: the same weights through the trainer's

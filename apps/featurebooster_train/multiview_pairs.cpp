@@ -1,10 +1,10 @@
 #include "multiview_pairs.hpp"
 
 #include <algorithm>
-#include <featurebooster/error.hpp>
-#include <featurebooster/geometry.hpp>
-#include <featurebooster/matcher.hpp>
-#include <featurebooster/multiview.hpp>
+#include <featurebooster/core/error.hpp>
+#include <featurebooster/core/matcher.hpp>
+#include <featurebooster/core/recipes.hpp>
+#include <featurebooster/eval/multiview.hpp>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -15,8 +15,9 @@
 #include <random>
 #include <sstream>
 
-#include "../colmap_boost/json_output.hpp"
-#include "../colmap_boost/multiview_scene.hpp"
+#include "json_output.hpp"
+#include "multiview_scene.hpp"
+#include "training_pairs.hpp"
 
 namespace featurebooster::train {
 namespace {
@@ -33,11 +34,7 @@ struct Scene {
 void check_made_with(const fs::path& dir, const nlohmann::json& want) {
   const fs::path record = dir / "made_with.json";
   if (fs::exists(record)) {
-    const nlohmann::json had = nlohmann::json::parse(std::ifstream(record));
-    if (had != want) {
-      throw Error("'" + dir.string() + "' was made with " + had.dump() + ", this run asks for " +
-                  want.dump() + ": use another --work_path, or delete that folder");
-    }
+    refuse_cache_made_otherwise(dir, nlohmann::json::parse(std::ifstream(record)), want);
   }
   fs::create_directories(dir);
   write_json_file(record.string(), want);

@@ -4,7 +4,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
-#include <featurebooster/error.hpp>
+#include <featurebooster/core/error.hpp>
 #include <filesystem>
 #include <limits>
 #include <opencv2/imgcodecs.hpp>

@@ -4,7 +4,7 @@
 // homographies cannot (parallax, occlusion, foreshortening that varies across the image) with
 // every correspondence and its visibility known.
 #include <cstdint>
-#include <featurebooster/sfm_evaluation.hpp>
+#include <featurebooster/eval/sfm_evaluation.hpp>
 #include <opencv2/core.hpp>
 #include <string>
 #include <vector>

@@ -1,12 +1,12 @@
 #include "views.hpp"
 
 #include <algorithm>
-#include <featurebooster/evaluation.hpp>
-#include <featurebooster/geometry.hpp>
+#include <featurebooster/core/recipes.hpp>
+#include <featurebooster/eval/evaluation.hpp>
 #include <filesystem>
 #include <opencv2/features2d.hpp>
 
-#include "../colmap_boost/colmap_runner.hpp"
+#include "colmap_runner.hpp"
 
 namespace featurebooster::train {
 namespace {
@@ -16,6 +16,11 @@ torch::Tensor tensor_of(const RowMatrixXf& m) {
 }
 
 }  // namespace
+
+View network_view(const RowMatrixXf& geometry, const RowMatrixXf& descriptors,
+                  const RowMatrixXf& keypoints) {
+  return {tensor_of(geometry), tensor_of(descriptors), keypoints};
+}
 
 View orb_view(const cv::Mat& image, const ModelConfig& c, int max_features) {
   std::vector<cv::KeyPoint> kps;

@@ -3,8 +3,8 @@
 #include <torch/torch.h>
 
 #include <Eigen/Core>
-#include <featurebooster/colmap_database.hpp>
-#include <featurebooster/config.hpp>
+#include <featurebooster/colmap/database.hpp>
+#include <featurebooster/core/config.hpp>
 #include <opencv2/core.hpp>
 #include <vector>
 
@@ -26,6 +26,9 @@ struct Pair {
   bool real() const { return labels.defined(); }
 };
 
+// A view of network inputs computed elsewhere (e.g. the evaluations' eval_network_input()).
+View network_view(const RowMatrixXf& geometry, const RowMatrixXf& descriptors,
+                  const RowMatrixXf& keypoints);
 // OpenCV ORB (the evaluations' settings), up to `max_features`.
 View orb_view(const cv::Mat& image, const ModelConfig& c, int max_features);
 // COLMAP SIFT of one database image, with the configuration's input recipe.

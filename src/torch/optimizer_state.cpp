@@ -1,7 +1,7 @@
 #include "optimizer_state.hpp"
 
-#include "featurebooster/error.hpp"
-#include "featurebooster/weights.hpp"
+#include "featurebooster/core/error.hpp"
+#include "featurebooster/core/weights.hpp"
 
 namespace featurebooster {
 namespace {

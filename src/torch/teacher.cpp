@@ -1,7 +1,7 @@
 #include "teacher.hpp"
 
 #include "fastap.hpp"
-#include "featurebooster/error.hpp"
+#include "featurebooster/core/error.hpp"
 
 namespace featurebooster {
 

@@ -2,7 +2,7 @@
 
 #include <torch/torch.h>
 
-#include "featurebooster/weights.hpp"
+#include "featurebooster/core/weights.hpp"
 #include "torch_model.hpp"
 
 namespace featurebooster {

@@ -1,6 +1,6 @@
 #include "torch_model.hpp"
 
-#include "featurebooster/error.hpp"
+#include "featurebooster/core/error.hpp"
 
 namespace featurebooster {
 namespace {

@@ -2,8 +2,8 @@
 
 #include <torch/torch.h>
 
-#include "featurebooster/config.hpp"
-#include "featurebooster/weights.hpp"
+#include "featurebooster/core/config.hpp"
+#include "featurebooster/core/weights.hpp"
 
 namespace featurebooster {
 

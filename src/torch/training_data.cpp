@@ -5,7 +5,7 @@
 #include <opencv2/core/eigen.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "featurebooster/error.hpp"
+#include "featurebooster/core/error.hpp"
 
 namespace featurebooster {
 namespace {

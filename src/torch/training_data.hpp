@@ -5,7 +5,7 @@
 #include <random>
 #include <vector>
 
-#include "featurebooster/types.hpp"
+#include "featurebooster/core/types.hpp"
 
 namespace featurebooster {
 

@@ -8,7 +8,7 @@
 #include <string>
 #include <vector>
 
-#include "featurebooster/error.hpp"
+#include "featurebooster/core/error.hpp"
 
 namespace featurebooster {
 namespace {

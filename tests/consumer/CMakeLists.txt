@@ -4,4 +4,5 @@ project(featurebooster_consumer LANGUAGES CXX)
 set(CMAKE_CXX_STANDARD 17)
 find_package(featurebooster REQUIRED)
 add_executable(consumer main.cpp)
-target_link_libraries(consumer PRIVATE featurebooster::featurebooster)
+# A SLAM system needs only the Booster: core, without SQLite or the evaluation code.
+target_link_libraries(consumer PRIVATE featurebooster::core)

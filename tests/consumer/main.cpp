@@ -1,4 +1,4 @@
-#include <featurebooster/featurebooster.hpp>
+#include <featurebooster/core/booster.hpp>
 #include <iostream>
 #include <opencv2/core.hpp>
 

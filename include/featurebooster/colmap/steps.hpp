@@ -1,0 +1,87 @@
+#pragma once
+
+#include <functional>
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "featurebooster/colmap/database.hpp"
+#include "featurebooster/core/matcher.hpp"
+
+namespace featurebooster {
+
+// Called with (done, total) as work proceeds.
+using Progress = std::function<void(std::size_t, std::size_t)>;
+
+struct BoostDatabaseOptions {
+  std::string database_path;
+  std::string output_database_path;  // empty: boost in place
+  std::string model;                 // see Booster::load
+  std::string model_config;
+  int num_threads = 0;           // 0: one per core; images run in parallel, one thread each
+  std::string backend = "fast";  // see parse_backend(): reference, fast, bf16, int8
+  // Called with (images done, images) after each batch, inside the transaction: an exception
+  // it throws cancels the boost and leaves the database as it was.
+  Progress progress;
+};
+
+struct BoostDatabaseSummary {
+  std::size_t num_images = 0;
+  std::size_t num_keypoints = 0;
+  std::size_t num_featureless_images = 0;  // boosted to an empty blob of the boosted width
+  double seconds = 0.0;
+  DescriptorState state;
+};
+
+// Boosts every image's SIFT descriptors (all keypoints of an image together) in one
+// transaction: on any failure the database is left exactly as it was. The original
+// descriptors are kept in the database for restore_database(). Featureless images get an empty
+// blob of the boosted width. A second boost of one database waits for the first and is then
+// refused as already boosted; two boosts to one output database: one wins, the other fails.
+BoostDatabaseSummary boost_database(const BoostDatabaseOptions& options);
+
+// Puts the original SIFT descriptors back; returns the number of images restored.
+std::size_t restore_database(const std::string& database_path);
+
+// `raw_feature` ("sift" or "rootsift") says how raw COLMAP SIFT is turned into floats.
+// `image` names the image in errors. A featureless image (0 rows) decodes to 0 rows.
+MatchableDescriptors decode_descriptors(const DescriptorBlob& blob, const DescriptorState& state,
+                                        const std::string& raw_feature,
+                                        const std::string& image = "");
+// The default ratio / distance test for what the database holds (registry data).
+MatchOptions default_match_options(const DescriptorState& state, const std::string& raw_feature);
+
+struct MatchDatabaseOptions {
+  std::string database_path;
+  std::string match_type = "exhaustive";  // or "pairs"
+  std::string match_list_path;            // "pairs": lines "NAME1 NAME2"
+  std::optional<double> max_ratio;        // unset: the registry default; >= 1: no ratio test
+  std::optional<double> max_distance;     // unset: the registry default; < 0: no distance test
+  bool cross_check = true;
+  std::string raw_feature = "sift";  // for databases that hold COLMAP's own SIFT
+  int num_threads = 0;
+  Progress progress;
+  // Geometric verification, run on a staging copy of the database holding the new matches
+  // (path, pairs); only when it succeeds are the pairs' matches and two-view geometries copied
+  // into the database, in one transaction. Unset: the matches are written directly.
+  std::function<void(const std::string&, const std::vector<std::pair<image_t, image_t>>&)> verify;
+};
+
+struct MatchDatabaseSummary {
+  std::vector<std::pair<image_t, image_t>> pairs;  // matched and written
+  std::size_t num_featureless_pairs = 0;           // skipped: an image without keypoints
+  std::size_t num_duplicate_pairs = 0;             // in the match list more than once
+  std::size_t num_matches = 0;
+  double seconds = 0.0;  // matching only, without database IO
+  MatchOptions options;
+  bool binary = false;
+};
+
+// Matches image pairs and writes COLMAP's matches table (replacing those pairs' matches and
+// two-view geometries) in one transaction. All reads come from one snapshot; when another
+// process commits to the database between that snapshot and the write, nothing is written and
+// an error says so. On any failure, verification included, the database is left as it was.
+MatchDatabaseSummary match_database(const MatchDatabaseOptions& options);
+
+}  // namespace featurebooster

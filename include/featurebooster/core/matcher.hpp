@@ -1,0 +1,50 @@
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <optional>
+#include <vector>
+
+#include "featurebooster/core/types.hpp"
+
+namespace featurebooster {
+
+// The project's one descriptor matcher (COLMAP tool, evaluations). For each row i of the first
+// set it finds the nearest row j of the second set (ties: smallest j) and the second-nearest
+// distance, then applies the enabled tests. Either set having no rows gives an empty list;
+// otherwise different widths, non-finite float values, or a NaN or negative option throw
+// featurebooster::Error.
+struct MatchOptions {
+  // Lowe: keep when best < max_ratio * second best. With a single row in the second set there is
+  // no second best, so the ratio test cannot reject (only max_distance then filters).
+  std::optional<double> max_ratio;
+  std::optional<double>
+      max_distance;          // keep when best <= max_distance (L2 for float, bits for binary)
+  bool cross_check = false;  // keep only mutual nearest neighbours (ties: smallest i)
+};
+
+// (index into the first set, index into the second set), ordered by the first index.
+using MatchList = std::vector<std::array<std::uint32_t, 2>>;
+
+// Float descriptors (rows), Euclidean distance. Candidates come from blocked dense products
+// (||a||^2 + ||b||^2 - 2 a.b) over row tiles of the first set, so memory stays bounded; the two
+// nearest are then re-measured exactly in double, so thresholds see true distances.
+MatchList match_float(const RowMatrixXf& first, const RowMatrixXf& second,
+                      const MatchOptions& options);
+
+// Binary descriptors packed in bytes (e.g. 32 bytes = 256 bits), Hamming distance; any byte width
+// works (the tail of a row that is not a whole number of 64-bit words is zero-padded).
+MatchList match_binary(const RowMatrixXu8& first, const RowMatrixXu8& second,
+                       const MatchOptions& options);
+
+// The descriptors of one image in a form the matcher takes: float rows or packed bits.
+struct MatchableDescriptors {
+  bool binary = false;
+  RowMatrixXf floats;
+  RowMatrixXu8 bits;
+};
+// match_binary() of the bits or match_float() of the floats; both sets must be of one kind.
+MatchList match_descriptors(const MatchableDescriptors& first, const MatchableDescriptors& second,
+                            const MatchOptions& options);
+
+}  // namespace featurebooster

@@ -1,8 +1,0 @@
-#pragma once
-
-namespace featurebooster::detail {
-
-// The text of src/registry.json, compiled in.
-const char* registry_json();
-
-}  // namespace featurebooster::detail
