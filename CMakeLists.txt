@@ -15,6 +15,7 @@ option(FEATUREBOOSTER_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(FEATUREBOOSTER_WERROR "Treat compiler warnings as errors" OFF)
 option(FEATUREBOOSTER_WITH_TORCH "Build the LibTorch trainer when LibTorch is found" ON)
 option(FEATUREBOOSTER_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
+option(FEATUREBOOSTER_WITH_PYTHON "Build the Python module when pybind11 and python3 are found" ON)
 
 include(GNUInstallDirs)
 
@@ -51,6 +52,19 @@ if(FEATUREBOOSTER_WITH_TORCH)
 endif()
 add_subdirectory(apps)
 add_subdirectory(benchmarks)
+if(FEATUREBOOSTER_WITH_PYTHON)
+  # Debian's python3, not one a version manager puts first on PATH (-DPython3_EXECUTABLE=...
+  # picks another).
+  if(NOT DEFINED Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
+    set(Python3_EXECUTABLE /usr/bin/python3)
+  endif()
+  find_package(Python3 COMPONENTS Interpreter Development.Module QUIET)
+  if(Python3_FOUND)
+    add_subdirectory(python)
+  else()
+    message(STATUS "python3 development files not found: the Python module is not built")
+  endif()
+endif()
 
 if(FEATUREBOOSTER_BUILD_TESTS)
   enable_testing()

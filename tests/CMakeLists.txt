@@ -137,6 +137,34 @@ target_link_libraries(test_colmap_schemas PRIVATE featurebooster_test_support GT
 add_dependencies(test_colmap_schemas colmap_boost)
 gtest_discover_tests(test_colmap_schemas DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "${FEATUREBOOSTER_TEST_ENVIRONMENT}")
 
+# hloc's HDF5 files (featurebooster::colmap's hloc_files); the test writes hand-made files with
+# HDF5's C API.
+find_package(HDF5 REQUIRED COMPONENTS C)
+add_executable(test_hloc_files test_hloc_files.cpp)
+target_link_libraries(test_hloc_files PRIVATE featurebooster_test_support GTest::gtest_main
+                      HDF5::HDF5 featurebooster_warnings)
+add_dependencies(test_hloc_files colmap_boost)
+gtest_discover_tests(test_hloc_files DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "${FEATUREBOOSTER_TEST_ENVIRONMENT}")
+
 # The script and Python tests above start the build's binaries too.
 get_directory_property(FEATUREBOOSTER_SCRIPT_TESTS TESTS)
 set_tests_properties(${FEATUREBOOSTER_SCRIPT_TESTS} PROPERTIES ENVIRONMENT "${FEATUREBOOSTER_TEST_ENVIRONMENT}")
+
+# The Python module's tests (python/tests, pytest): the package from the build tree, the build's
+# colmap_boost for the outputs they must equal. No bytecode or pytest cache in the source tree.
+if(TARGET featurebooster_python)
+  add_test(NAME Python.Module
+    COMMAND ${Python3_EXECUTABLE} -m pytest -q -p no:cacheprovider ${PROJECT_SOURCE_DIR}/python/tests)
+  set_tests_properties(Python.Module PROPERTIES ENVIRONMENT
+    "${FEATUREBOOSTER_TEST_ENVIRONMENT};PYTHONPATH=${FEATUREBOOSTER_PYTHON_PACKAGE_DIR};PYTHONDONTWRITEBYTECODE=1;FEATUREBOOSTER_COLMAP_BOOST=$<TARGET_FILE:colmap_boost>;FEATUREBOOSTER_SHARED_DIR=${PROJECT_SOURCE_DIR}/../shared")
+endif()
+
+# What colmap_boost export --format hloc writes, read the way hloc's triangulation.py and
+# localize_sfm.py read it (pytest, h5py, numpy; skipped where they are missing).
+if(Python3_Interpreter_FOUND)
+  add_test(NAME Python.HlocFiles
+    COMMAND ${Python3_EXECUTABLE} -m pytest -q -p no:cacheprovider
+            ${CMAKE_CURRENT_SOURCE_DIR}/python/test_hloc_h5.py)
+  set_tests_properties(Python.HlocFiles PROPERTIES ENVIRONMENT
+    "${FEATUREBOOSTER_TEST_ENVIRONMENT};PYTHONDONTWRITEBYTECODE=1;FEATUREBOOSTER_COLMAP_BOOST=$<TARGET_FILE:colmap_boost>")
+endif()

@@ -16,6 +16,7 @@
 //   colmap/steps.hpp               boost, restore and match a whole database
 //   colmap/eth_features.hpp        export / import the ETH local-feature benchmark's features
 //   colmap/eth_feature_matrix.hpp  that benchmark's matrix files
+//   colmap/hloc_files.hpp          export / import hloc's HDF5 features and matches
 //
 // featurebooster::eval (adds OpenCV calib3d): the evaluation protocols.
 //   eval/evaluation.hpp      HPatches MMA, relative-pose AUC, homography and pose estimation
@@ -26,6 +27,7 @@
 #include "featurebooster/colmap/database.hpp"
 #include "featurebooster/colmap/eth_feature_matrix.hpp"
 #include "featurebooster/colmap/eth_features.hpp"
+#include "featurebooster/colmap/hloc_files.hpp"
 #include "featurebooster/colmap/steps.hpp"
 #include "featurebooster/core/booster.hpp"
 #include "featurebooster/core/config.hpp"

@@ -517,6 +517,14 @@ std::int64_t ColmapDatabase::num_matched_pairs() const {
   return s.integer(0);
 }
 
+std::vector<std::pair<image_t, image_t>> ColmapDatabase::matched_pairs() const {
+  Statement s(connection_->db, path_,
+              "SELECT pair_id FROM matches WHERE rows > 0 ORDER BY pair_id");
+  std::vector<std::pair<image_t, image_t>> pairs;
+  while (s.step()) pairs.push_back(image_ids_of_pair(s.integer(0)));
+  return pairs;
+}
+
 std::int64_t ColmapDatabase::num_cameras_without_prior_focal_length() const {
   Statement s(connection_->db, path_, "SELECT COUNT(*) FROM cameras WHERE prior_focal_length = 0");
   s.step();

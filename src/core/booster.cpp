@@ -214,21 +214,35 @@ RowMatrixXu8 Booster::boost_binary(const RowMatrixXf& geometry,
 
 cv::Mat Booster::boost(const std::vector<cv::KeyPoint>& keypoints, const cv::Mat& descriptors,
                        cv::Size image_size) const {
-  if (config_.geometry != GeometryInput::kXYScaleOrientation) {
-    throw Error("model '" + config_.name +
-                "' needs keypoint scores; use boost(geometry, descriptors) with x, y, score");
-  }
   if (static_cast<int>(keypoints.size()) != descriptors.rows) {
     throw Error(std::to_string(keypoints.size()) + " keypoints but " +
                 std::to_string(descriptors.rows) + " descriptor rows");
   }
-  if (keypoints.empty()) {
+  return boost_to_mat(geometry_from_opencv(keypoints, config_.opencv_size_divisor, image_size.width,
+                                           image_size.height),
+                      descriptors);
+}
+
+cv::Mat Booster::boost_colmap(const RowMatrixXf& keypoints, const cv::Mat& descriptors,
+                              cv::Size image_size) const {
+  if (keypoints.rows() != descriptors.rows) {
+    throw Error(std::to_string(keypoints.rows()) + " keypoints but " +
+                std::to_string(descriptors.rows) + " descriptor rows");
+  }
+  return boost_to_mat(geometry_from_colmap(keypoints, image_size.width, image_size.height),
+                      descriptors);
+}
+
+cv::Mat Booster::boost_to_mat(const RowMatrixXf& geometry, const cv::Mat& descriptors) const {
+  if (config_.geometry != GeometryInput::kXYScaleOrientation) {
+    throw Error("model '" + config_.name +
+                "' needs keypoint scores; use boost(geometry, descriptors) with x, y, score");
+  }
+  if (geometry.rows() == 0) {
     return config_.binary ? cv::Mat(0, config_.output_dim / 8, CV_8U)
                           : cv::Mat(0, config_.output_dim, CV_32F);
   }
-  const RowMatrixXf g = geometry_from_opencv(keypoints, config_.opencv_size_divisor,
-                                             image_size.width, image_size.height);
-  const RowMatrixXf out = boost(g, descriptors_from_mat(config_, descriptors));
+  const RowMatrixXf out = boost(geometry, descriptors_from_mat(config_, descriptors));
   if (config_.binary) {
     const RowMatrixXu8 bits = pack_signs(out);
     cv::Mat m(static_cast<int>(bits.rows()), static_cast<int>(bits.cols()), CV_8U);

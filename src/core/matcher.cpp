@@ -236,4 +236,38 @@ MatchList match_descriptors(const MatchableDescriptors& first, const MatchableDe
                       : match_float(first.floats, second.floats, options);
 }
 
+std::vector<double> match_distances(const MatchableDescriptors& first,
+                                    const MatchableDescriptors& second, const MatchList& matches) {
+  if (first.binary != second.binary) {
+    throw Error("match_distances: binary descriptors cannot be compared with float ones");
+  }
+  const Eigen::Index first_rows = first.binary ? first.bits.rows() : first.floats.rows();
+  const Eigen::Index second_rows = first.binary ? second.bits.rows() : second.floats.rows();
+  const Eigen::Index first_cols = first.binary ? first.bits.cols() : first.floats.cols();
+  const Eigen::Index second_cols = first.binary ? second.bits.cols() : second.floats.cols();
+  if (!matches.empty() && first_cols != second_cols) {
+    throw Error("match_distances: rows of " + std::to_string(first_cols) + " and " +
+                std::to_string(second_cols) + " columns");
+  }
+  std::vector<double> distances;
+  distances.reserve(matches.size());
+  for (const auto& [i, j] : matches) {
+    if (i >= first_rows || j >= second_rows) {
+      throw Error("match_distances: match (" + std::to_string(i) + ", " + std::to_string(j) +
+                  ") outside sets of " + std::to_string(first_rows) + " and " +
+                  std::to_string(second_rows) + " rows");
+    }
+    if (!first.binary) {
+      distances.push_back(exact_distance(first.floats, i, second.floats, j));
+      continue;
+    }
+    int bits = 0;
+    for (Eigen::Index k = 0; k < first.bits.cols(); ++k) {
+      bits += __builtin_popcount(static_cast<unsigned>(first.bits(i, k) ^ second.bits(j, k)));
+    }
+    distances.push_back(bits);
+  }
+  return distances;
+}
+
 }  // namespace featurebooster

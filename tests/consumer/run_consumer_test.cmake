@@ -11,6 +11,7 @@ run(${CMAKE_COMMAND} --install "${BUILD_DIR}" --prefix "${WORK_DIR}/prefix")
 run(${CMAKE_COMMAND} -S "${SOURCE_DIR}" -B "${WORK_DIR}/build" "-DCMAKE_PREFIX_PATH=${WORK_DIR}/prefix")
 run(${CMAKE_COMMAND} --build "${WORK_DIR}/build")
 run("${WORK_DIR}/build/consumer")
+run("${WORK_DIR}/build/colmap_consumer")
 # Linking core alone brings in neither SQLite nor the colmap and eval modules.
 file(READ "${WORK_DIR}/build/CMakeFiles/consumer.dir/link.txt" link_line)
 foreach(unwanted IN ITEMS sqlite featurebooster_colmap featurebooster_eval opencv_calib3d)

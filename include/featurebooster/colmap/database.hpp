@@ -109,6 +109,8 @@ class ColmapDatabase {
                           const std::vector<std::pair<image_t, image_t>>& pairs,
                           const std::function<void()>& check);
   std::int64_t num_matched_pairs() const;
+  // The pairs with at least one match, (smaller id, larger id), ordered by pair id.
+  std::vector<std::pair<image_t, image_t>> matched_pairs() const;
   // Cameras whose prior_focal_length is 0 (no EXIF focal length): COLMAP 4's global mapper wants
   // view_graph_calibrator to estimate theirs first.
   std::int64_t num_cameras_without_prior_focal_length() const;

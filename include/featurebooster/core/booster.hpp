@@ -74,8 +74,14 @@ class Booster {
   // N x output_dim for float ones.
   cv::Mat boost(const std::vector<cv::KeyPoint>& keypoints, const cv::Mat& descriptors,
                 cv::Size image_size) const;
+  // The same from COLMAP keypoint rows (2, 4 or 6 columns, x and y from the image corner, as a
+  // COLMAP database and the ETH files hold them; see geometry_from_colmap()).
+  cv::Mat boost_colmap(const RowMatrixXf& keypoints, const cv::Mat& descriptors,
+                       cv::Size image_size) const;
 
  private:
+  // Normalised geometry and OpenCV descriptors (the feature's recipe) -> OpenCV output.
+  cv::Mat boost_to_mat(const RowMatrixXf& geometry, const cv::Mat& descriptors) const;
   Booster(ModelConfig config, std::shared_ptr<const TensorMap> tensors, EngineOptions engine);
   ModelConfig config_;
   std::shared_ptr<const TensorMap> tensors_;

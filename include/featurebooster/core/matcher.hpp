@@ -47,4 +47,9 @@ struct MatchableDescriptors {
 MatchList match_descriptors(const MatchableDescriptors& first, const MatchableDescriptors& second,
                             const MatchOptions& options);
 
+// The distance of each match as the matcher measures it (L2 in double for float rows, bits for
+// binary ones). Throws Error for an index outside either set.
+std::vector<double> match_distances(const MatchableDescriptors& first,
+                                    const MatchableDescriptors& second, const MatchList& matches);
+
 }  // namespace featurebooster
