@@ -146,6 +146,13 @@ target_link_libraries(test_hloc_files PRIVATE featurebooster_test_support GTest:
 add_dependencies(test_hloc_files colmap_boost)
 gtest_discover_tests(test_hloc_files DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "${FEATUREBOOSTER_TEST_ENVIRONMENT}")
 
+# Sharded matching (match --num_shards, import_matches): shard files merged equal one match.
+add_executable(test_match_shards test_match_shards.cpp)
+target_link_libraries(test_match_shards PRIVATE featurebooster_test_support GTest::gtest_main
+                      SQLite::SQLite3 featurebooster_warnings)
+add_dependencies(test_match_shards colmap_boost)
+gtest_discover_tests(test_match_shards DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "${FEATUREBOOSTER_TEST_ENVIRONMENT}")
+
 # The script and Python tests above start the build's binaries too.
 get_directory_property(FEATUREBOOSTER_SCRIPT_TESTS TESTS)
 set_tests_properties(${FEATUREBOOSTER_SCRIPT_TESTS} PROPERTIES ENVIRONMENT "${FEATUREBOOSTER_TEST_ENVIRONMENT}")

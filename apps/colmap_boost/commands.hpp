@@ -16,6 +16,7 @@ void add_eval_pairs_command(CLI::App& app);
 void add_eval_sfm_command(CLI::App& app);
 void add_export_command(CLI::App& app);
 void add_import_command(CLI::App& app);
+void add_import_matches_command(CLI::App& app);
 void add_match_command(CLI::App& app);
 void add_models_command(CLI::App& app);
 void add_pipeline_command(CLI::App& app);

@@ -18,6 +18,7 @@ int main(int argc, char** argv) {
   add_eval_sfm_command(app);
   add_export_command(app);
   add_import_command(app);
+  add_import_matches_command(app);
   add_match_command(app);
   add_models_command(app);
   add_pipeline_command(app);

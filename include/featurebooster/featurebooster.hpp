@@ -13,7 +13,8 @@
 //
 // featurebooster::colmap (adds SQLite): COLMAP databases and the ETH benchmark's files.
 //   colmap/database.hpp            ColmapDatabase: typed, transactional access to COLMAP 3.8-4.1
-//   colmap/steps.hpp               boost, restore and match a whole database
+//   colmap/steps.hpp               boost, restore and match a whole database (or a shard)
+//   colmap/match_shards.hpp        sharded matching: dealing pairs, the shard files
 //   colmap/eth_features.hpp        export / import the ETH local-feature benchmark's features
 //   colmap/eth_feature_matrix.hpp  that benchmark's matrix files
 //   colmap/hloc_files.hpp          export / import hloc's HDF5 features and matches
@@ -28,6 +29,7 @@
 #include "featurebooster/colmap/eth_feature_matrix.hpp"
 #include "featurebooster/colmap/eth_features.hpp"
 #include "featurebooster/colmap/hloc_files.hpp"
+#include "featurebooster/colmap/match_shards.hpp"
 #include "featurebooster/colmap/steps.hpp"
 #include "featurebooster/core/booster.hpp"
 #include "featurebooster/core/config.hpp"

@@ -54,7 +54,9 @@ def test_database_verbs_equal_colmap_boost(model, boat_database, colmap_boost):
     assert {n: i[3].tobytes() for n, i in read_images(python).items()} == \
         {n: i[3].tobytes() for n, i in read_images(cli).items()}
 
-    matched = fb.match_database(str(python))
+    calls = []  # from the matcher's worker thread, which takes the GIL for the call
+    matched = fb.match_database(str(python), progress=lambda *p: calls.append(p))
+    assert calls == [(1, 1)]
     assert matched["num_pairs"] == 1 and matched["binary"] == model.endswith("-B")
     want = read_matches(cli)
     got = read_matches(python)

@@ -5,6 +5,7 @@ featurebooster_add_module(colmap
   eth_feature_matrix.cpp
   eth_features.cpp
   hloc_files.cpp
+  match_shards.cpp
   output_files.cpp
   steps.cpp)
 target_include_directories(featurebooster_colmap PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}")

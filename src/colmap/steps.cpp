@@ -1,5 +1,7 @@
 #include "featurebooster/colmap/steps.hpp"
 
+#include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cstdio>
 #include <cstring>
@@ -10,6 +12,7 @@
 #include <set>
 #include <sstream>
 
+#include "featurebooster/colmap/match_shards.hpp"
 #include "featurebooster/core/booster.hpp"
 #include "featurebooster/core/error.hpp"
 #include "featurebooster/core/recipes.hpp"
@@ -262,7 +265,7 @@ ImagePairs read_pairs(const std::string& path, const std::vector<ColmapImage>& i
 
 namespace {
 
-// What match_database reads, all from one snapshot of the database.
+// What matching reads, all from one snapshot of the database.
 struct MatchInput {
   DescriptorState state;
   ImagePairs pairs;
@@ -270,13 +273,8 @@ struct MatchInput {
   std::int64_t data_version = 0;
 };
 
-MatchInput read_match_input(const ColmapDatabase& db, const MatchDatabaseOptions& o,
-                            MatchDatabaseSummary& summary, detail::TemporaryFile* staging) {
-  const ColmapDatabase::ReadTransaction snapshot(db);
-  MatchInput in;
-  in.data_version = db.data_version();
-  in.state = db.descriptor_state();
-  const std::vector<ColmapImage> images = db.images();
+ImagePairs candidate_pairs(const MatchPairsOptions& o, const std::vector<ColmapImage>& images,
+                           MatchDatabaseSummary& summary) {
   ImagePairs candidates;
   if (o.match_type == "exhaustive") {
     for (std::size_t i = 0; i < images.size(); ++i) {
@@ -289,6 +287,17 @@ MatchInput read_match_input(const ColmapDatabase& db, const MatchDatabaseOptions
   } else {
     throw Error("unknown match type '" + o.match_type + "' (exhaustive or pairs)");
   }
+  return candidates;
+}
+
+// The caller holds a ReadTransaction: the reads and whatever it reads besides are one snapshot.
+MatchInput read_match_input(const ColmapDatabase& db, const MatchPairsOptions& o,
+                            MatchDatabaseSummary& summary) {
+  MatchInput in;
+  in.data_version = db.data_version();
+  in.state = db.descriptor_state();
+  const std::vector<ColmapImage> images = db.images();
+  const ImagePairs candidates = candidate_pairs(o, images, summary);
   std::map<image_t, std::string> names;
   for (const auto& im : images) names[im.image_id] = im.name;
   for (const auto& [a, b] : candidates) {
@@ -310,15 +319,51 @@ MatchInput read_match_input(const ColmapDatabase& db, const MatchDatabaseOptions
       in.pairs.emplace_back(a, b);
     }
   }
-  if (staging != nullptr) db.copy_to(staging->path());
   return in;
 }
 
-void check_unchanged(const ColmapDatabase& db, const MatchInput& in) {
-  if (db.data_version() != in.data_version) {
+// The registry's defaults for what the database holds, with the user's choices over them.
+MatchOptions resolve_match_options(const MatchPairsOptions& o, const DescriptorState& state) {
+  MatchOptions options = default_match_options(state, o.raw_feature);
+  // A ratio of 1 or more, or a negative distance, switches that test off.
+  if (o.max_ratio) options.max_ratio = *o.max_ratio >= 1.0 ? std::nullopt : o.max_ratio;
+  if (o.max_distance) {
+    options.max_distance = *o.max_distance < 0.0 ? std::nullopt : o.max_distance;
+  }
+  options.cross_check = o.cross_check;
+  return options;
+}
+
+// Matches `pairs` in parallel; fills the summary (pairs, options, counts, time).
+std::vector<MatchList> match_pairs(const MatchInput& in, const ImagePairs& pairs,
+                                   const MatchPairsOptions& o, MatchDatabaseSummary& summary) {
+  summary.pairs = pairs;
+  summary.options = resolve_match_options(o, in.state);
+  summary.binary = in.state.kind == "binary";
+  std::vector<MatchList> results(pairs.size());
+  std::atomic<std::size_t> done{0};
+  std::mutex progress_mutex;
+  const auto start = Clock::now();
+  detail::parallel_for(pairs.size(), o.num_threads, [&](std::size_t p) {
+    const MatchableDescriptors& d1 = in.descriptors.at(pairs[p].first);
+    const MatchableDescriptors& d2 = in.descriptors.at(pairs[p].second);
+    results[p] = match_descriptors(d1, d2, summary.options);
+    const std::size_t finished = ++done;
+    if (o.progress && (finished % 64 == 0 || finished == pairs.size())) {
+      const std::lock_guard<std::mutex> lock(progress_mutex);
+      o.progress(finished, pairs.size());
+    }
+  });
+  summary.seconds = seconds_since(start);
+  for (const MatchList& m : results) summary.num_matches += m.size();
+  return results;
+}
+
+void check_unchanged(const ColmapDatabase& db, std::int64_t data_version) {
+  if (db.data_version() != data_version) {
     throw Error("'" + db.path() +
                 "' was changed by another process while matching; nothing was written (run "
-                "match again)");
+                "again)");
   }
 }
 
@@ -330,60 +375,224 @@ void write_matches(ColmapDatabase& db, const ImagePairs& pairs,
   }
 }
 
+// Writes the pairs' matches (replacing their matches and two-view geometries) in one
+// transaction, refused when the database changed since `data_version`. With `verify`, first on
+// `staging` (a copy of the database at that version), so a failed verification changes nothing.
+void commit_matches(ColmapDatabase& db, const ImagePairs& pairs,
+                    const std::vector<MatchList>& results, const VerifyMatches& verify,
+                    detail::TemporaryFile* staging, std::int64_t data_version) {
+  if (verify) {
+    {
+      ColmapDatabase copy(staging->path(), ColmapDatabase::Mode::kReadWrite);
+      ColmapDatabase::Transaction transaction(copy);
+      write_matches(copy, pairs, results);
+      transaction.commit();
+    }
+    verify(staging->path(), pairs);
+    db.replace_pairs_from(staging->path(), pairs, [&] { check_unchanged(db, data_version); });
+  } else {
+    ColmapDatabase::Transaction transaction(db);
+    check_unchanged(db, data_version);
+    write_matches(db, pairs, results);
+    transaction.commit();
+  }
+}
+
+// Verification runs on a staging copy, so a failed verification leaves the database as it was.
+std::optional<detail::TemporaryFile> staging_for(const std::string& database_path,
+                                                 const VerifyMatches& verify) {
+  std::optional<detail::TemporaryFile> staging;
+  if (verify) staging.emplace(database_path + ".staging");
+  return staging;
+}
+
 }  // namespace
 
 MatchDatabaseSummary match_database(const MatchDatabaseOptions& o) {
   ColmapDatabase db(o.database_path, ColmapDatabase::Mode::kReadWrite);
   MatchDatabaseSummary summary;
-  // Verification runs on a staging copy, so a failed verification leaves the database as it was.
-  std::optional<detail::TemporaryFile> staging;
-  if (o.verify) staging.emplace(o.database_path + ".staging");
-  MatchInput in = read_match_input(db, o, summary, staging ? &*staging : nullptr);
-  summary.pairs = in.pairs;
-  const DescriptorState& state = in.state;
-  summary.options = default_match_options(state, o.raw_feature);
-  // A ratio of 1 or more, or a negative distance, switches that test off.
-  if (o.max_ratio) {
-    summary.options.max_ratio = *o.max_ratio >= 1.0 ? std::nullopt : o.max_ratio;
+  std::optional<detail::TemporaryFile> staging = staging_for(o.database_path, o.verify);
+  MatchInput in;
+  {
+    const ColmapDatabase::ReadTransaction snapshot(db);
+    in = read_match_input(db, o, summary);
+    if (staging) db.copy_to(staging->path());
   }
-  if (o.max_distance) {
-    summary.options.max_distance = *o.max_distance < 0.0 ? std::nullopt : o.max_distance;
-  }
-  summary.options.cross_check = o.cross_check;
-  summary.binary = state.kind == "binary";
+  const std::vector<MatchList> results = match_pairs(in, in.pairs, o, summary);
+  commit_matches(db, summary.pairs, results, o.verify, staging ? &*staging : nullptr,
+                 in.data_version);
+  return summary;
+}
 
-  std::vector<MatchList> results(summary.pairs.size());
-  std::atomic<std::size_t> done{0};
-  std::mutex progress_mutex;
-  const auto start = Clock::now();
-  detail::parallel_for(summary.pairs.size(), o.num_threads, [&](std::size_t p) {
-    const MatchableDescriptors& d1 = in.descriptors.at(summary.pairs[p].first);
-    const MatchableDescriptors& d2 = in.descriptors.at(summary.pairs[p].second);
-    results[p] = match_descriptors(d1, d2, summary.options);
-    const std::size_t finished = ++done;
-    if (o.progress && (finished % 64 == 0 || finished == summary.pairs.size())) {
-      const std::lock_guard<std::mutex> lock(progress_mutex);
-      o.progress(finished, summary.pairs.size());
+namespace {
+
+void check_shard_options(const MatchShardOptions& o) {
+  if (o.num_shards < 1) {
+    throw Error("--num_shards must be at least 1, not " + std::to_string(o.num_shards));
+  }
+  if (o.shard_index < 0 || o.shard_index >= o.num_shards) {
+    throw Error("--shard_index " + std::to_string(o.shard_index) + " is outside [0, " +
+                std::to_string(o.num_shards) + ")");
+  }
+  if (o.output_path.empty()) throw Error("a shard needs --output_path (its matches file)");
+}
+
+// The work of each pair: n1 * n2 keypoints, what exhaustive nearest-neighbour search costs.
+std::vector<std::uint64_t> pair_costs(const ImagePairs& pairs,
+                                      const std::vector<ImageListEntry>& images) {
+  std::map<image_t, std::uint64_t> keypoints;
+  for (const ImageListEntry& im : images) {
+    keypoints[im.image_id] = static_cast<std::uint64_t>(im.num_keypoints);
+  }
+  std::vector<std::uint64_t> costs;
+  costs.reserve(pairs.size());
+  for (const auto& [a, b] : pairs) costs.push_back(keypoints.at(a) * keypoints.at(b));
+  return costs;
+}
+
+}  // namespace
+
+MatchShardSummary match_database_shard(const MatchShardOptions& o) {
+  check_shard_options(o);
+  const ColmapDatabase db(o.database_path, ColmapDatabase::Mode::kReadOnly);
+  MatchShardSummary summary;
+  MatchInput in;
+  std::vector<ImageListEntry> images;
+  {
+    const ColmapDatabase::ReadTransaction snapshot(db);
+    in = read_match_input(db, o, summary);
+    images = image_list(db);
+  }
+  const std::vector<std::uint64_t> costs = pair_costs(in.pairs, images);
+  const std::vector<int> shard_of = deal_pairs(costs, o.num_shards);
+  ImagePairs mine;
+  for (std::size_t p = 0; p < in.pairs.size(); ++p) {
+    if (shard_of[p] != o.shard_index) continue;
+    mine.push_back(in.pairs[p]);
+    summary.cost += costs[p];
+  }
+  summary.num_dealt_pairs = in.pairs.size();
+  MatchShardFile file;
+  file.matches = match_pairs(in, mine, o, summary);
+  file.image_list_digest = image_list_digest(images);
+  file.pair_list_digest = pair_list_digest(in.pairs);
+  file.num_dealt_pairs = in.pairs.size();
+  file.num_shards = o.num_shards;
+  file.shard_index = o.shard_index;
+  file.options = summary.options;
+  file.raw_feature = o.raw_feature;
+  file.state = in.state;
+  file.pairs = std::move(mine);
+  write_match_shard(o.output_path, file);
+  return summary;
+}
+
+namespace {
+
+// Every *.bin file of the folder, in shard order; refuses a set that is not one complete,
+// consistent sharded match.
+std::vector<MatchShardFile> read_shard_folder(const std::string& dir) {
+  if (!fs::is_directory(dir)) throw Error("--input_path '" + dir + "' is not a folder");
+  std::vector<std::string> paths;
+  for (const auto& entry : fs::directory_iterator(dir)) {
+    if (entry.is_regular_file() && entry.path().extension() == ".bin") {
+      paths.push_back(entry.path().string());
     }
+  }
+  std::sort(paths.begin(), paths.end());
+  if (paths.empty()) throw Error("no shard files (*.bin) in '" + dir + "'");
+  std::map<int, std::string> path_of;
+  std::vector<MatchShardFile> shards(paths.size());
+  for (std::size_t f = 0; f < paths.size(); ++f) {
+    shards[f] = read_match_shard(paths[f]);
+    const std::string differs = shard_settings_difference(shards[0], shards[f]);
+    if (!differs.empty()) {
+      throw Error("shard files '" + paths[0] + "' and '" + paths[f] + "' differ in their " +
+                  differs + ": they are not shards of one match");
+    }
+    const auto [it, fresh] = path_of.emplace(shards[f].shard_index, paths[f]);
+    if (!fresh) {
+      throw Error("shard " + std::to_string(shards[f].shard_index) + " twice: '" + it->second +
+                  "' and '" + paths[f] + "'");
+    }
+  }
+  for (int i = 0; i < shards[0].num_shards; ++i) {
+    if (path_of.count(i) == 0) {
+      throw Error("shard " + std::to_string(i) + " of " + std::to_string(shards[0].num_shards) +
+                  " is missing from '" + dir + "'");
+    }
+  }
+  std::sort(shards.begin(), shards.end(), [](const MatchShardFile& a, const MatchShardFile& b) {
+    return a.shard_index < b.shard_index;
   });
-  summary.seconds = seconds_since(start);
-  for (const MatchList& m : results) summary.num_matches += m.size();
+  return shards;
+}
 
-  if (staging) {
-    {
-      ColmapDatabase copy(staging->path(), ColmapDatabase::Mode::kReadWrite);
-      ColmapDatabase::Transaction transaction(copy);
-      write_matches(copy, summary.pairs, results);
-      transaction.commit();
-    }
-    o.verify(staging->path(), summary.pairs);
-    db.replace_pairs_from(staging->path(), summary.pairs, [&] { check_unchanged(db, in); });
-  } else {
-    ColmapDatabase::Transaction transaction(db);
-    check_unchanged(db, in);
-    write_matches(db, summary.pairs, results);
-    transaction.commit();
+// The shards against the database (one snapshot): its image list, what it holds, the indices.
+void check_shards_fit(const ColmapDatabase& db, const std::vector<MatchShardFile>& shards) {
+  const std::vector<ImageListEntry> images = image_list(db);
+  const MatchShardFile& first = shards.front();
+  if (image_list_digest(images) != first.image_list_digest) {
+    throw Error("the shard files were made from another database than '" + db.path() +
+                "' (or its images or keypoints changed since): image list digests differ");
   }
+  const DescriptorState state = db.descriptor_state();
+  if (state.kind != first.state.kind || state.model != first.state.model) {
+    throw Error("the shard files matched " + first.state.kind + " descriptors, '" + db.path() +
+                "' now holds " + state.kind +
+                (state.model.empty() ? "" : " (" + state.model + ")"));
+  }
+  std::map<image_t, std::int64_t> keypoints;
+  for (const ImageListEntry& im : images) keypoints[im.image_id] = im.num_keypoints;
+  for (const MatchShardFile& shard : shards) {
+    for (std::size_t p = 0; p < shard.pairs.size(); ++p) {
+      const auto [a, b] = shard.pairs[p];
+      for (const auto& [i, j] : shard.matches[p]) {
+        if (keypoints.count(a) == 0 || keypoints.count(b) == 0 || i >= keypoints[a] ||
+            j >= keypoints[b]) {
+          throw Error("shard " + std::to_string(shard.shard_index) + ": pair (" +
+                      std::to_string(a) + ", " + std::to_string(b) +
+                      ") has a match beyond the images' keypoints");
+        }
+      }
+    }
+  }
+}
+
+}  // namespace
+
+ImportMatchesSummary import_matches(const ImportMatchesOptions& o) {
+  std::vector<MatchShardFile> shards = read_shard_folder(o.input_path);
+  ImportMatchesSummary summary;
+  summary.num_shards = shards.front().num_shards;
+  std::vector<MatchList> results;
+  std::set<std::int64_t> seen;
+  for (MatchShardFile& shard : shards) {
+    for (std::size_t p = 0; p < shard.pairs.size(); ++p) {
+      const auto [a, b] = shard.pairs[p];
+      if (!seen.insert(pair_id(a, b)).second) {
+        throw Error("pair (" + std::to_string(a) + ", " + std::to_string(b) +
+                    ") is in more than one shard file");
+      }
+      summary.pairs.emplace_back(a, b);
+      summary.num_matches += shard.matches[p].size();
+      results.push_back(std::move(shard.matches[p]));
+    }
+  }
+  if (summary.pairs.size() != shards.front().num_dealt_pairs) {
+    throw Error("the shard files hold " + std::to_string(summary.pairs.size()) + " pairs of the " +
+                std::to_string(shards.front().num_dealt_pairs) + " dealt");
+  }
+  ColmapDatabase db(o.database_path, ColmapDatabase::Mode::kReadWrite);
+  std::optional<detail::TemporaryFile> staging = staging_for(o.database_path, o.verify);
+  std::int64_t data_version = 0;
+  {
+    const ColmapDatabase::ReadTransaction snapshot(db);
+    data_version = db.data_version();
+    check_shards_fit(db, shards);
+    if (staging) db.copy_to(staging->path());
+  }
+  commit_matches(db, summary.pairs, results, o.verify, staging ? &*staging : nullptr, data_version);
   return summary;
 }
 

@@ -1,5 +1,6 @@
 #pragma once
 
+#include <cstdint>
 #include <functional>
 #include <optional>
 #include <string>
@@ -52,7 +53,8 @@ MatchableDescriptors decode_descriptors(const DescriptorBlob& blob, const Descri
 // The default ratio / distance test for what the database holds (registry data).
 MatchOptions default_match_options(const DescriptorState& state, const std::string& raw_feature);
 
-struct MatchDatabaseOptions {
+// What to match and how: the options `match` and its sharded form share.
+struct MatchPairsOptions {
   std::string database_path;
   std::string match_type = "exhaustive";  // or "pairs"
   std::string match_list_path;            // "pairs": lines "NAME1 NAME2"
@@ -62,10 +64,16 @@ struct MatchDatabaseOptions {
   std::string raw_feature = "sift";  // for databases that hold COLMAP's own SIFT
   int num_threads = 0;
   Progress progress;
-  // Geometric verification, run on a staging copy of the database holding the new matches
-  // (path, pairs); only when it succeeds are the pairs' matches and two-view geometries copied
-  // into the database, in one transaction. Unset: the matches are written directly.
-  std::function<void(const std::string&, const std::vector<std::pair<image_t, image_t>>&)> verify;
+};
+
+// Geometric verification, run on a staging copy of the database holding the new matches
+// (path, pairs); only when it succeeds are the pairs' matches and two-view geometries copied
+// into the database, in one transaction. Unset: the matches are written directly.
+using VerifyMatches =
+    std::function<void(const std::string&, const std::vector<std::pair<image_t, image_t>>&)>;
+
+struct MatchDatabaseOptions : MatchPairsOptions {
+  VerifyMatches verify;
 };
 
 struct MatchDatabaseSummary {
@@ -83,5 +91,40 @@ struct MatchDatabaseSummary {
 // process commits to the database between that snapshot and the write, nothing is written and
 // an error says so. On any failure, verification included, the database is left as it was.
 MatchDatabaseSummary match_database(const MatchDatabaseOptions& options);
+
+// One share of a database's pairs, for matching on many machines (docs/colmap.md "Sharded
+// matching"): the pairs are dealt to `num_shards` shards by feature counts (deal_pairs() in
+// match_shards.hpp) and shard `shard_index` is matched from the database opened read-only.
+struct MatchShardOptions : MatchPairsOptions {
+  int num_shards = 1;
+  int shard_index = 0;
+  std::string output_path;  // the shard file, written atomically (replacing an older one)
+};
+
+struct MatchShardSummary : MatchDatabaseSummary {
+  std::size_t num_dealt_pairs = 0;  // the pairs of all shards together
+  std::uint64_t cost = 0;           // this shard's work: the sum of n1 * n2 over its pairs
+};
+
+// Matches shard `shard_index` of the pairs and writes them to `output_path`, not the database.
+MatchShardSummary match_database_shard(const MatchShardOptions& options);
+
+struct ImportMatchesOptions {
+  std::string database_path;
+  std::string input_path;  // a folder of shard files: every *.bin file in it is read
+  VerifyMatches verify;    // as MatchDatabaseOptions::verify
+};
+
+struct ImportMatchesSummary {
+  int num_shards = 0;
+  std::vector<std::pair<image_t, image_t>> pairs;  // written, in shard order
+  std::size_t num_matches = 0;
+};
+
+// Merges the shard files of one sharded match into the database in one transaction, replacing
+// those pairs' matches and two-view geometries. Refused, with the database left as it was: a
+// missing or duplicated shard index, files of differing shard counts, options or pair lists, a
+// file made from another database (its image list digest), a pair in two files.
+ImportMatchesSummary import_matches(const ImportMatchesOptions& options);
 
 }  // namespace featurebooster
