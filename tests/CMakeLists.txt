@@ -31,6 +31,8 @@ set(FEATUREBOOSTER_TESTS
   test_plots
   test_sfm_evaluation
   test_multiview
+  test_hloc_files
+  test_match_shards
   test_weights)
 foreach(name IN LISTS FEATUREBOOSTER_TESTS)
   add_executable(${name} ${name}.cpp)
@@ -137,21 +139,9 @@ target_link_libraries(test_colmap_schemas PRIVATE featurebooster_test_support GT
 add_dependencies(test_colmap_schemas colmap_boost)
 gtest_discover_tests(test_colmap_schemas DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "${FEATUREBOOSTER_TEST_ENVIRONMENT}")
 
-# hloc's HDF5 files (featurebooster::colmap's hloc_files); the test writes hand-made files with
-# HDF5's C API.
+# test_hloc_files writes hand-made hloc files with HDF5's C API itself.
 find_package(HDF5 REQUIRED COMPONENTS C)
-add_executable(test_hloc_files test_hloc_files.cpp)
-target_link_libraries(test_hloc_files PRIVATE featurebooster_test_support GTest::gtest_main
-                      HDF5::HDF5 featurebooster_warnings)
-add_dependencies(test_hloc_files colmap_boost)
-gtest_discover_tests(test_hloc_files DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "${FEATUREBOOSTER_TEST_ENVIRONMENT}")
-
-# Sharded matching (match --num_shards, import_matches): shard files merged equal one match.
-add_executable(test_match_shards test_match_shards.cpp)
-target_link_libraries(test_match_shards PRIVATE featurebooster_test_support GTest::gtest_main
-                      SQLite::SQLite3 featurebooster_warnings)
-add_dependencies(test_match_shards colmap_boost)
-gtest_discover_tests(test_match_shards DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "${FEATUREBOOSTER_TEST_ENVIRONMENT}")
+target_link_libraries(test_hloc_files PRIVATE HDF5::HDF5)
 
 # The script and Python tests above start the build's binaries too.
 get_directory_property(FEATUREBOOSTER_SCRIPT_TESTS TESTS)
