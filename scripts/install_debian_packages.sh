@@ -11,6 +11,8 @@ packages=(
   libopenimageio2.4 libcholmod3 libspqr2 libcxsparse3 libmetis5 libgoogle-glog0v6
   libboost-program-options1.74.0 libsqlite3-0 libgmp10 libgomp1
   libtorch-dev libopenblas0-pthread
+  # A one-machine Slurm cluster for the test of scripts/slurm (tests/slurm, docs/slurm.md).
+  slurm-wlm munge
   clang-format clang-tidy
   python3 python3-dev pybind11-dev python3-numpy python3-pytest python3-opencv python3-h5py
 )

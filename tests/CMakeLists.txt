@@ -143,6 +143,15 @@ gtest_discover_tests(test_colmap_schemas DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRON
 find_package(HDF5 REQUIRED COMPONENTS C)
 target_link_libraries(test_hloc_files PRIVATE HDF5::HDF5)
 
+# The Slurm chain of scripts/slurm (submit.sh: extract, merge, boost, match, import + verify,
+# mapper) on a real one-machine Slurm cluster it starts and stops itself, against one machine's
+# run (docs/slurm.md). Needs root and Debian's slurm-wlm and munge; skipped (77) otherwise.
+add_test(NAME Slurm.ShardedChainEqualsOneMachine
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/slurm/run_slurm_chain_test.sh $<TARGET_FILE:colmap_boost>
+          ${PROJECT_SOURCE_DIR}/../shared)
+set_tests_properties(Slurm.ShardedChainEqualsOneMachine PROPERTIES
+  LABELS slurm RUN_SERIAL TRUE TIMEOUT 600 SKIP_RETURN_CODE 77)
+
 # The script and Python tests above start the build's binaries too.
 get_directory_property(FEATUREBOOSTER_SCRIPT_TESTS TESTS)
 set_tests_properties(${FEATUREBOOSTER_SCRIPT_TESTS} PROPERTIES ENVIRONMENT "${FEATUREBOOSTER_TEST_ENVIRONMENT}")

@@ -34,7 +34,8 @@ class MatchShards : public ::testing::Test {
     db_ = fbtest::fresh_scene_database(dir_ + "/database.db", "colmap");
   }
   // Shards 0 .. N-1 of `db` into a fresh folder `name`.
-  std::string shard(const std::string& db, int num_shards, const std::string& name) const {
+  std::string shard(const std::string& db, int num_shards, const std::string& name,
+                    fb::MatchOptions::Product product = fb::MatchOptions::Product::kExact) const {
     const std::string out = dir_ + "/" + name;
     fs::create_directories(out);
     for (int i = 0; i < num_shards; ++i) {
@@ -42,6 +43,7 @@ class MatchShards : public ::testing::Test {
       o.database_path = db;
       o.num_shards = num_shards;
       o.shard_index = i;
+      o.float_product = product;
       o.output_path = out + "/shard-" + std::to_string(i) + ".bin";
       fb::match_database_shard(o);
     }
@@ -84,8 +86,47 @@ TEST_F(MatchShards, ImportedShardsEqualOneUnshardedMatch) {
     const fb::ImportMatchesSummary s = fb::import_matches({target, shards, {}});
     EXPECT_EQ(s.num_shards, n);
     EXPECT_EQ(s.pairs.size(), 10U);  // examples/scene: 5 images
+    // Back in the dealt (exhaustive: pair_id) order, whatever shard each pair was in.
+    EXPECT_TRUE(std::is_sorted(s.pairs.begin(), s.pairs.end(), [](const auto& x, const auto& y) {
+      return fb::pair_id(x.first, x.second) < fb::pair_id(y.first, y.second);
+    }));
     EXPECT_EQ(matches_tables(target), want);
   }
+}
+
+// A pairs list's own order comes back too: it is the order COLMAP verifies the pairs in.
+TEST_F(MatchShards, ImportKeepsThePairListsOrder) {
+  const std::string list = dir_ + "/pairs.txt";
+  fbtest::write_bytes(list,
+                      "view4.png view5.png\nview1.png view3.png\nview2.png view1.png\n"
+                      "view5.png view2.png\nview3.png view4.png\n");
+  const std::string shards = dir_ + "/shards";
+  fs::create_directories(shards);
+  for (int i = 0; i < 2; ++i) {
+    fb::MatchShardOptions o;
+    o.database_path = db_;
+    o.match_type = "pairs";
+    o.match_list_path = list;
+    o.num_shards = 2;
+    o.shard_index = i;
+    o.output_path = shards + "/shard-" + std::to_string(i) + ".bin";
+    fb::match_database_shard(o);
+  }
+  const std::string target = dir_ + "/target.db";
+  fs::copy_file(db_, target);
+  std::vector<std::pair<fb::image_t, fb::image_t>> order;
+  fb::import_matches(
+      {target, shards, [&](const std::string&, const auto& pairs) { order = pairs; }});
+  std::vector<std::string> names;
+  fbtest::Sql sql(target);
+  for (const auto& [a, b] : order) {
+    names.push_back(sql.text("SELECT name FROM images WHERE image_id = " + std::to_string(a)) +
+                    " " +
+                    sql.text("SELECT name FROM images WHERE image_id = " + std::to_string(b)));
+  }
+  EXPECT_EQ(names, (std::vector<std::string>{"view4.png view5.png", "view1.png view3.png",
+                                             "view2.png view1.png", "view5.png view2.png",
+                                             "view3.png view4.png"}));
 }
 
 TEST(MatchShardDealing, DeterministicAndBalanced) {
@@ -149,6 +190,15 @@ TEST_F(MatchShards, ImportRefusesIncompleteMixedOrForeignShards) {
   fs::copy_file(two + "/shard-1.bin", mixed + "/b.bin");
   expect_refused(mixed, "differ in their num_shards");
 
+  // The same shards, but one matched with bf16 products.
+  const std::string bf16 = shard(db_, 3, "bf16", fb::MatchOptions::Product::kBFloat16);
+  const std::string products = dir_ + "/products";
+  fs::create_directories(products);
+  fs::copy_file(shards + "/shard-0.bin", products + "/shard-0.bin");
+  fs::copy_file(shards + "/shard-1.bin", products + "/shard-1.bin");
+  fs::copy_file(bf16 + "/shard-2.bin", products + "/shard-2.bin");
+  expect_refused(products, "differ in their match options");
+
   // Another database: the same images with one renamed.
   const std::string other = dir_ + "/other.db";
   fs::copy_file(db_, other);
@@ -160,6 +210,29 @@ TEST_F(MatchShards, ImportRefusesIncompleteMixedOrForeignShards) {
   const std::string bytes = fbtest::read_bytes(shards + "/shard-0.bin");
   fbtest::write_bytes(truncated + "/shard-0.bin", bytes.substr(0, bytes.size() - 3));
   expect_refused(truncated, "truncated");
+
+  // Version 1 files (without the pairs' positions) are refused by name.
+  const std::string old = dir_ + "/old";
+  fs::create_directories(old);
+  std::string v1 = bytes;
+  v1[8] = 1;
+  fbtest::write_bytes(old + "/shard-0.bin", v1);
+  expect_refused(old, "version 1, this build reads version 2");
+
+  // Two pairs of one shard swapped (their positions kept): not the dealt list.
+  const std::string swapped = dir_ + "/swapped";
+  fs::create_directories(swapped);
+  for (int i = 0; i < 3; ++i) {
+    const std::string name = "/shard-" + std::to_string(i) + ".bin";
+    fb::MatchShardFile f = fb::read_match_shard(shards + name);
+    if (i == 0) {
+      ASSERT_GE(f.pairs.size(), 2U);
+      std::swap(f.pairs[0], f.pairs[1]);
+      std::swap(f.matches[0], f.matches[1]);
+    }
+    fb::write_match_shard(swapped + name, f);
+  }
+  expect_refused(swapped, "not the list they were dealt from");
 
   expect_refused(dir_, "no shard files");
 }
@@ -205,6 +278,25 @@ TEST_F(MatchShards, CommandLineShardsThenImportsAndVerifiesWithColmap) {
   EXPECT_TRUE(fbtest::contains(r.output, "verified with colmap"));
   EXPECT_GT(fbtest::Sql(target).integer("SELECT COUNT(*) FROM two_view_geometries WHERE rows > 0"),
             0);
+
+  // With one verification thread the two-view geometries are those of one `match` run too:
+  // COLMAP verifies the pairs in the same order, from the same random seed.
+  const std::string one = dir_ + "/one-thread.db";
+  fs::copy_file(db_, one);
+  const auto r1 = fbtest::run_command(cli + " import_matches --database_path " + one +
+                                      " --input_path " + shards + " --num_threads 1");
+  ASSERT_EQ(r1.status, 0) << r1.output;
+  const std::string single_one = dir_ + "/single-one-thread.db";
+  fs::copy_file(db_, single_one);
+  const auto m1 =
+      fbtest::run_command(cli + " match --database_path " + single_one + " --num_threads 1");
+  ASSERT_EQ(m1.status, 0) << m1.output;
+  const std::string geometries =
+      "SELECT group_concat(pair_id || ':' || rows || ':' || cols || ':' || hex(data) || ':' || "
+      "config || ':' || hex(F) || ':' || hex(E) || ':' || hex(H), ';') FROM (SELECT * FROM "
+      "two_view_geometries ORDER BY pair_id)";
+  EXPECT_EQ(fbtest::Sql(one).text(geometries), fbtest::Sql(single_one).text(geometries));
+  EXPECT_EQ(matches_tables(one), matches_tables(single_one));
 
   // The matches equal those of one verified `match` run.
   const std::string single = dir_ + "/single.db";

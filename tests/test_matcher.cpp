@@ -22,8 +22,9 @@ namespace fb = featurebooster;
 
 namespace {
 
-// Mirrors kTileRows in src/core/matcher.cpp, to test sizes around the tile boundary.
-constexpr Eigen::Index kTile = 256;
+// Mirror kTileRows and kChunkCols in src/core/matcher.cpp, to test sizes around the tiles.
+constexpr Eigen::Index kTile = 64;
+constexpr Eigen::Index kChunk = 512;
 
 using Distance = std::function<double(Eigen::Index, Eigen::Index)>;
 
@@ -354,6 +355,50 @@ std::vector<fb::MatchList> tied_binary_lists(const char* isa) {
   return lists;
 }
 
+// SIFT-like rows of small integers drawn from a few patterns with +-1 steps, so that many
+// distances tie exactly; every value is exact in bf16 and every sum exact in float32.
+fb::RowMatrixXf tied_integer_rows(Eigen::Index rows, const fb::RowMatrixXf& patterns,
+                                  std::mt19937& rng) {
+  std::uniform_int_distribution<Eigen::Index> pick(0, patterns.rows() - 1);
+  std::uniform_int_distribution<int> step(-1, 1);
+  std::uniform_int_distribution<Eigen::Index> column(0, patterns.cols() - 1);
+  fb::RowMatrixXf m(rows, patterns.cols());
+  for (Eigen::Index r = 0; r < rows; ++r) {
+    m.row(r) = patterns.row(pick(rng));
+    for (int k = 0; k < 3; ++k) {
+      float& v = m(r, column(rng));
+      v = std::clamp(v + static_cast<float>(step(rng)), 0.0F, 255.0F);
+    }
+  }
+  return m;
+}
+
+// match_float under FEATUREBOOSTER_ISA=`isa` on tied integer sets at sizes around the row tiles,
+// the column chunks and the 16 scan lanes, for every option combination, against the exact
+// brute-force reference (eps 0); returns every list, in order.
+std::vector<fb::MatchList> tied_integer_lists(const char* isa) {
+  const ScopedIsa scoped(isa);
+  std::mt19937 rng(11);
+  fb::RowMatrixXf patterns = random_bytes(8, 128, rng).cast<float>();
+  std::vector<fb::MatchList> lists;
+  for (const Eigen::Index n : {Eigen::Index{1}, kTile - 1, kTile + 1, 2 * kTile + 3}) {
+    for (const Eigen::Index m : {Eigen::Index{1}, Eigen::Index{15}, Eigen::Index{17}, kChunk,
+                                 kChunk + 1, 2 * kChunk + 6}) {
+      SCOPED_TRACE(std::to_string(n) + " x " + std::to_string(m));
+      const fb::RowMatrixXf a = tied_integer_rows(n, patterns, rng);
+      const fb::RowMatrixXf b = tied_integer_rows(m, patterns, rng);
+      const Distance d = tabulated(
+          n, m, [&](Eigen::Index i, Eigen::Index j) { return float_distance(a, i, b, j); });
+      for (const fb::MatchOptions& o : option_grid(0.9, 20.0)) {
+        SCOPED_TRACE(describe(o));
+        lists.push_back(fb::match_float(a, b, o));
+        expect_reference(lists.back(), n, m, all_rows(n), d, o, 0.0);
+      }
+    }
+  }
+  return lists;
+}
+
 }  // namespace
 
 // ----- against the reference -----
@@ -372,6 +417,122 @@ TEST(MatchFloat, AgreesWithBruteForceForEveryOptionCombination) {
     if (o.max_ratio || o.max_distance || o.cross_check) {
       EXPECT_LT(kept, 290U);
     }
+  }
+}
+
+TEST(MatchFloat, IntegerDescriptorsGiveTheExactListsOnEveryIsa) {
+  // SIFT bytes as floats: float32 products on generic and AVX2, bf16 ones (lossless for such
+  // values) where AVX-512 has BF16. Every ISA must give the reference's lists, ties included.
+  const std::vector<fb::MatchList> generic = tied_integer_lists("generic");
+  std::size_t kept = 0;
+  for (const fb::MatchList& l : generic) kept += l.size();
+  EXPECT_GT(kept, generic.size() * 5);
+  for (const fb::fast::Isa isa : {fb::fast::Isa::kAvx2, fb::fast::Isa::kAvx512}) {
+    if (!fb::fast::isa_supported(isa)) continue;
+    const std::string name = fb::fast::isa_name(isa);
+    SCOPED_TRACE(name);
+    const std::vector<fb::MatchList> lists = tied_integer_lists(name.c_str());
+    ASSERT_EQ(lists.size(), generic.size());
+    for (std::size_t k = 0; k < lists.size(); ++k) EXPECT_EQ(lists[k], generic[k]) << "case " << k;
+  }
+}
+
+TEST(MatchFloat, EveryIsaAgreesWithBruteForceAcrossTilesAndChunks) {
+  std::mt19937 rng(5);
+  const fb::RowMatrixXf a = random_unit_rows(2 * kTile + 5, 64, rng);
+  const fb::RowMatrixXf b = noisy_float_set(a, 120, 2 * kChunk - 111, rng);
+  const Distance d = tabulated(a.rows(), b.rows(), [&](Eigen::Index i, Eigen::Index j) {
+    return float_distance(a, i, b, j);
+  });
+  for (const fb::fast::Isa isa :
+       {fb::fast::Isa::kGeneric, fb::fast::Isa::kAvx2, fb::fast::Isa::kAvx512}) {
+    if (!fb::fast::isa_supported(isa)) continue;
+    const std::string name = fb::fast::isa_name(isa);
+    const ScopedIsa scoped(name.c_str());
+    for (const fb::MatchOptions& o : option_grid(0.8, 0.9)) {
+      SCOPED_TRACE(name + " " + describe(o));
+      EXPECT_GT(expect_reference(fb::match_float(a, b, o), a.rows(), b.rows(), all_rows(a.rows()),
+                                 d, o, 1e-5),
+                5U);
+    }
+  }
+}
+
+TEST(MatchFloat, ScaledIntegerRowsAreMatchedAsTheScaledVectors) {
+  // COLMAP's SIFT bytes with 1 / norm as scales (how `match` reads a raw SIFT database) against
+  // the brute force on the normalised vectors; every ISA gives the same lists.
+  std::mt19937 rng(3);
+  // Random bytes and noisy copies of some of them, rounded back to bytes: real SIFT's spread.
+  const fb::RowMatrixXf a = random_bytes(kTile + 9, 128, rng).cast<float>();
+  fb::RowMatrixXf b = random_bytes(kChunk + 21, 128, rng).cast<float>();
+  std::normal_distribution<float> noise(0.0F, 12.0F);
+  for (Eigen::Index j = 0; j < a.rows(); j += 2) {
+    for (Eigen::Index k = 0; k < 128; ++k) {
+      b(3 * j, k) = std::clamp(std::round(a(j, k) + noise(rng)), 0.0F, 255.0F);
+    }
+  }
+  const Eigen::VectorXf sa = a.rowwise().norm().cwiseInverse();
+  const Eigen::VectorXf sb = b.rowwise().norm().cwiseInverse();
+  const fb::RowMatrixXf na = sa.asDiagonal() * a;
+  const fb::RowMatrixXf nb = sb.asDiagonal() * b;
+  const Distance d = tabulated(a.rows(), b.rows(), [&](Eigen::Index i, Eigen::Index j) {
+    return float_distance(na, i, nb, j);
+  });
+  std::vector<fb::MatchList> first;
+  for (const fb::fast::Isa isa :
+       {fb::fast::Isa::kGeneric, fb::fast::Isa::kAvx2, fb::fast::Isa::kAvx512}) {
+    if (!fb::fast::isa_supported(isa)) continue;
+    const std::string name = fb::fast::isa_name(isa);
+    const ScopedIsa scoped(name.c_str());
+    std::size_t c = 0;
+    for (const fb::MatchOptions& o : option_grid(0.9, 0.3)) {
+      SCOPED_TRACE(name + " " + describe(o));
+      const fb::MatchList got = fb::match_float(a, sa, b, sb, o);
+      EXPECT_GT(expect_reference(got, a.rows(), b.rows(), all_rows(a.rows()), d, o, 1e-5), 10U);
+      if (isa == fb::fast::Isa::kGeneric) {
+        first.push_back(got);
+      } else {
+        EXPECT_EQ(got, first.at(c));
+      }
+      ++c;
+    }
+  }
+  const fb::MatchOptions o;
+  EXPECT_NE(error_of([&] {
+              fb::match_float(a, sa.head(3), b, sb, o);
+            }).find("3 scales for 73 rows of the first set"),
+            std::string::npos);
+  Eigen::VectorXf negative = sb;
+  negative[2] = -1.0F;
+  EXPECT_NE(error_of([&] {
+              fb::match_float(a, sa, b, negative, o);
+            }).find("the second set's scales must be finite and >= 0"),
+            std::string::npos);
+}
+
+TEST(MatchFloat, Bf16ProductsKeepNearlyEveryExactMatch) {
+  std::mt19937 rng(9);
+  const fb::RowMatrixXf a = random_unit_rows(1500, 128, rng);
+  const fb::RowMatrixXf b = noisy_float_set(a, 1200, 300, rng);
+  for (const fb::MatchOptions& base :
+       {options(std::nullopt, std::nullopt, true), options(0.8, std::nullopt, true)}) {
+    SCOPED_TRACE(describe(base));
+    fb::MatchOptions bf16 = base;
+    bf16.product = fb::MatchOptions::Product::kBFloat16;
+    const fb::MatchList exact = fb::match_float(a, b, base);
+    const fb::MatchList fast = fb::match_float(a, b, bf16);
+    std::size_t same = 0;
+    std::size_t k = 0;
+    for (const auto& match : exact) {
+      while (k < fast.size() && fast[k][0] < match[0]) ++k;
+      if (k < fast.size() && fast[k] == match) ++same;
+    }
+    EXPECT_GT(exact.size(), 400U);
+    EXPECT_GE(static_cast<double>(same), 0.995 * static_cast<double>(exact.size()));
+    EXPECT_LE(fast.size(), exact.size() + exact.size() / 200 + 1);
+    // Without BF16 in the CPU (or under another ISA) it is the exact path itself.
+    const ScopedIsa scoped("generic");
+    EXPECT_EQ(fb::match_float(a, b, bf16), fb::match_float(a, b, base));
   }
 }
 

@@ -128,6 +128,12 @@ void add_match_command(CLI::App& app) {
       "Distance test: Hamming bits or L2 (default: the model's; negative switches it off)");
   add_boolean_option(cmd, "--cross_check", o->cross_check, "Keep mutual nearest neighbours only");
   add_boolean_option(cmd, "--verify", *verify, "Run COLMAP's geometric verification");
+  auto product = std::make_shared<std::string>("exact");
+  cmd->add_option("--float_product", *product,
+                  "Float descriptors: exact, or bf16 products (about twice the rate on CPUs with "
+                  "AVX512-BF16; candidates re-measured exactly, nearly all matches the same)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"exact", "bf16"}));
   cmd->add_option("--raw_feature", o->raw_feature, "For raw SIFT databases: sift or rootsift")
       ->capture_default_str()
       ->check(CLI::IsMember({"sift", "rootsift"}));
@@ -142,6 +148,8 @@ void add_match_command(CLI::App& app) {
     }
     if (cmd->count("--max_ratio") > 0) o->max_ratio = *ratio;
     if (cmd->count("--max_distance") > 0) o->max_distance = *distance;
+    o->float_product = *product == "bf16" ? fb::MatchOptions::Product::kBFloat16
+                                          : fb::MatchOptions::Product::kExact;
     o->progress = progress_printer("match", "pairs");
     if (cmd->count("--num_shards") > 0) {
       if (cmd->count("--verify") > 0 && *verify) {

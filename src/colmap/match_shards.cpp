@@ -13,7 +13,7 @@ namespace featurebooster {
 namespace {
 
 constexpr char kMagic[8] = {'F', 'B', 'S', 'H', 'A', 'R', 'D', '\0'};
-constexpr std::uint32_t kVersion = 1;
+constexpr std::uint32_t kVersion = 2;
 
 class Fnv1a {
  public:
@@ -128,7 +128,9 @@ std::uint32_t image_id_u32(image_t id) {
   return static_cast<std::uint32_t>(id);
 }
 
-void write_pair(ShardWriter& w, const std::pair<image_t, image_t>& pair, const MatchList& m) {
+void write_pair(ShardWriter& w, std::uint64_t position, const std::pair<image_t, image_t>& pair,
+                const MatchList& m) {
+  w.u64(position);
   w.u32(image_id_u32(pair.first));
   w.u32(image_id_u32(pair.second));
   w.u32(static_cast<std::uint32_t>(m.size()));
@@ -204,12 +206,15 @@ void write_match_shard(const std::string& path, const MatchShardFile& s) {
     write_optional(w, s.options.max_ratio);
     write_optional(w, s.options.max_distance);
     w.u8(s.options.cross_check ? 1 : 0);
+    w.u8(s.options.product == MatchOptions::Product::kBFloat16 ? 1 : 0);
     w.text(s.raw_feature);
     w.text(s.state.kind);
     w.text(s.state.model);
     w.u32(static_cast<std::uint32_t>(s.state.width));
     w.u64(s.pairs.size());
-    for (std::size_t p = 0; p < s.pairs.size(); ++p) write_pair(w, s.pairs[p], s.matches.at(p));
+    for (std::size_t p = 0; p < s.pairs.size(); ++p) {
+      write_pair(w, s.positions.at(p), s.pairs[p], s.matches.at(p));
+    }
     out.close();
     if (!out) throw Error("cannot write shard file '" + path + "' (disk full?)");
   }
@@ -240,6 +245,10 @@ MatchShardFile read_match_shard(const std::string& path) {
   s.options.max_ratio = read_optional(r, "options");
   s.options.max_distance = read_optional(r, "options");
   s.options.cross_check = r.u8("options") != 0;
+  const std::uint8_t product = r.u8("options");
+  if (product > 1) r.fail("float product " + std::to_string(product));
+  s.options.product =
+      product == 1 ? MatchOptions::Product::kBFloat16 : MatchOptions::Product::kExact;
   s.raw_feature = r.text("options");
   s.state.kind = r.text("options");
   s.state.model = r.text("options");
@@ -249,12 +258,18 @@ MatchShardFile read_match_shard(const std::string& path) {
     r.fail(std::to_string(num_pairs) + " pairs of " + std::to_string(s.num_dealt_pairs) + " dealt");
   }
   for (std::uint64_t p = 0; p < num_pairs; ++p) {
+    const std::uint64_t position = r.u64("pairs");
+    if (position >= s.num_dealt_pairs || (!s.positions.empty() && position <= s.positions.back())) {
+      r.fail("pair position " + std::to_string(position) + " out of order or beyond the " +
+             std::to_string(s.num_dealt_pairs) + " dealt");
+    }
     const image_t a = r.u32("pairs");
     const image_t b = r.u32("pairs");
     const std::uint32_t count = r.u32("pairs");
     if (static_cast<std::uint64_t>(count) * 8 > r.remaining()) r.fail("truncated (in its matches)");
     MatchList m(count);
     for (auto& match : m) match = {r.u32("matches"), r.u32("matches")};
+    s.positions.push_back(position);
     s.pairs.emplace_back(a, b);
     s.matches.push_back(std::move(m));
   }
@@ -270,7 +285,8 @@ std::string shard_settings_difference(const MatchShardFile& a, const MatchShardF
   }
   if (a.options.max_ratio != b.options.max_ratio ||
       a.options.max_distance != b.options.max_distance ||
-      a.options.cross_check != b.options.cross_check || a.raw_feature != b.raw_feature) {
+      a.options.cross_check != b.options.cross_check || a.options.product != b.options.product ||
+      a.raw_feature != b.raw_feature) {
     return "match options";
   }
   if (a.state.kind != b.state.kind || a.state.model != b.state.model ||

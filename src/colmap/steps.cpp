@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -207,7 +208,11 @@ MatchableDescriptors decode_descriptors(const DescriptorBlob& blob, const Descri
   } else if (raw_feature == "rootsift") {
     d.floats = rootsift_from_uint8(blob_to_u8(blob));
   } else {
-    d.floats = sift_from_uint8(blob_to_u8(blob));
+    // sift_from_uint8() as the bytes times 1 / their norm: the matcher multiplies the integers
+    // exactly (at the bf16 rate where the CPU has it) and applies the scales after.
+    d.floats = blob_to_u8(blob).cast<float>();
+    d.row_scale = d.floats.rowwise().norm().cwiseInverse();
+    d.row_scale = d.row_scale.unaryExpr([](float v) { return std::isfinite(v) ? v : 0.0F; });
   }
   return d;
 }
@@ -331,6 +336,7 @@ MatchOptions resolve_match_options(const MatchPairsOptions& o, const DescriptorS
     options.max_distance = *o.max_distance < 0.0 ? std::nullopt : o.max_distance;
   }
   options.cross_check = o.cross_check;
+  options.product = o.float_product;
   return options;
 }
 
@@ -466,9 +472,11 @@ MatchShardSummary match_database_shard(const MatchShardOptions& o) {
   const std::vector<std::uint64_t> costs = pair_costs(in.pairs, images);
   const std::vector<int> shard_of = deal_pairs(costs, o.num_shards);
   ImagePairs mine;
+  std::vector<std::uint64_t> positions;
   for (std::size_t p = 0; p < in.pairs.size(); ++p) {
     if (shard_of[p] != o.shard_index) continue;
     mine.push_back(in.pairs[p]);
+    positions.push_back(p);
     summary.cost += costs[p];
   }
   summary.num_dealt_pairs = in.pairs.size();
@@ -483,6 +491,7 @@ MatchShardSummary match_database_shard(const MatchShardOptions& o) {
   file.raw_feature = o.raw_feature;
   file.state = in.state;
   file.pairs = std::move(mine);
+  file.positions = std::move(positions);
   write_match_shard(o.output_path, file);
   return summary;
 }
@@ -565,23 +574,35 @@ ImportMatchesSummary import_matches(const ImportMatchesOptions& o) {
   std::vector<MatchShardFile> shards = read_shard_folder(o.input_path);
   ImportMatchesSummary summary;
   summary.num_shards = shards.front().num_shards;
-  std::vector<MatchList> results;
+  const std::uint64_t num_dealt = shards.front().num_dealt_pairs;
+  std::uint64_t num_held = 0;
+  for (const MatchShardFile& shard : shards) num_held += shard.pairs.size();
+  if (num_held != num_dealt) {
+    throw Error("the shard files hold " + std::to_string(num_held) + " pairs of the " +
+                std::to_string(num_dealt) + " dealt");
+  }
+  // Each pair back at its position in the dealt list: COLMAP then verifies the pairs in the
+  // order one unsharded match gives them, and writes the same two-view geometries.
+  constexpr std::size_t kNone = static_cast<std::size_t>(-1);
+  std::vector<std::pair<std::size_t, std::size_t>> source(num_dealt, {kNone, kNone});
   std::set<std::int64_t> seen;
-  for (MatchShardFile& shard : shards) {
-    for (std::size_t p = 0; p < shard.pairs.size(); ++p) {
-      const auto [a, b] = shard.pairs[p];
-      if (!seen.insert(pair_id(a, b)).second) {
+  for (std::size_t f = 0; f < shards.size(); ++f) {
+    for (std::size_t p = 0; p < shards[f].pairs.size(); ++p) {
+      const auto [a, b] = shards[f].pairs[p];
+      const std::uint64_t at = shards[f].positions[p];
+      if (!seen.insert(pair_id(a, b)).second || source[at].first != kNone) {
         throw Error("pair (" + std::to_string(a) + ", " + std::to_string(b) +
                     ") is in more than one shard file");
       }
-      summary.pairs.emplace_back(a, b);
-      summary.num_matches += shard.matches[p].size();
-      results.push_back(std::move(shard.matches[p]));
+      source[at] = {f, p};
+      summary.num_matches += shards[f].matches[p].size();
     }
   }
-  if (summary.pairs.size() != shards.front().num_dealt_pairs) {
-    throw Error("the shard files hold " + std::to_string(summary.pairs.size()) + " pairs of the " +
-                std::to_string(shards.front().num_dealt_pairs) + " dealt");
+  for (const auto& [f, p] : source) summary.pairs.push_back(shards[f].pairs[p]);
+  if (pair_list_digest(summary.pairs) != shards.front().pair_list_digest) {
+    throw Error(
+        "the shard files' pairs, in their recorded order, are not the list they were "
+        "dealt from (pair list digests differ)");
   }
   ColmapDatabase db(o.database_path, ColmapDatabase::Mode::kReadWrite);
   std::optional<detail::TemporaryFile> staging = staging_for(o.database_path, o.verify);
@@ -592,6 +613,9 @@ ImportMatchesSummary import_matches(const ImportMatchesOptions& o) {
     check_shards_fit(db, shards);
     if (staging) db.copy_to(staging->path());
   }
+  std::vector<MatchList> results;
+  results.reserve(source.size());
+  for (const auto& [f, p] : source) results.push_back(std::move(shards[f].matches[p]));
   commit_matches(db, summary.pairs, results, o.verify, staging ? &*staging : nullptr, data_version);
   return summary;
 }

@@ -9,6 +9,9 @@ set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS registry.json)
 featurebooster_add_module(core
   booster.cpp
   config.cpp
+  fast/distance_scan.cpp
+  fast/distance_scan_avx2.cpp
+  fast/distance_scan_avx512.cpp
   fast/elementwise.cpp
   fast/elementwise_avx2.cpp
   fast/elementwise_avx512.cpp
@@ -33,6 +36,10 @@ featurebooster_add_module(core
 # Per-ISA kernels: only these files are compiled for AVX2 / AVX-512 and only called after a
 # run-time CPU check, so the library runs on any x86-64.
 set_source_files_properties(fast/elementwise_avx2.cpp PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma")
+# The distance scans compute one float expression the same way on every ISA: no FMA contraction.
+set_source_files_properties(fast/distance_scan.cpp PROPERTIES COMPILE_OPTIONS "-ffp-contract=off")
+set_source_files_properties(fast/distance_scan_avx2.cpp PROPERTIES COMPILE_OPTIONS "-mavx2;-ffp-contract=off")
+set_source_files_properties(fast/distance_scan_avx512.cpp PROPERTIES COMPILE_OPTIONS "-mavx512f;-ffp-contract=off")
 set_source_files_properties(fast/elementwise_avx512.cpp PROPERTIES COMPILE_OPTIONS "-mavx512f")
 set_source_files_properties(fast/kernels_avx2.cpp PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma;-mf16c;-mavxvnni")
 set_source_files_properties(fast/kernels_avx512.cpp PROPERTIES COMPILE_OPTIONS

@@ -7,16 +7,15 @@
 #include <limits>
 #include <sstream>
 #include <string>
+#include <utility>
 
+#include "fast/distance_scan.hpp"
 #include "fast/hamming_scan.hpp"
 #include "fast/kernels.hpp"
 #include "featurebooster/core/error.hpp"
 
 namespace featurebooster {
 namespace {
-
-// 256 rows x 8000 columns of float products is 8 MB; a full 8000 x 8000 would be 256 MB.
-constexpr Eigen::Index kTileRows = 256;
 
 using fast::kNoRow;
 using fast::Nearest;
@@ -73,52 +72,168 @@ MatchList select_matches(const std::vector<Nearest>& rows, bool has_second,
 
 // ----- float -----
 
-double exact_distance(const RowMatrixXf& a, Eigen::Index i, const RowMatrixXf& b, Eigen::Index j) {
+// A float set: rows, each times its scale when there are scales.
+struct FloatRows {
+  const RowMatrixXf& values;
+  const Eigen::VectorXf* scale = nullptr;
+
+  double scale_of(Eigen::Index i) const {
+    return scale == nullptr ? 1.0 : static_cast<double>((*scale)[i]);
+  }
+};
+
+double exact_distance(const FloatRows& a, Eigen::Index i, const FloatRows& b, Eigen::Index j) {
+  const double sa = a.scale_of(i);
+  const double sb = b.scale_of(j);
   double sum = 0.0;
-  for (Eigen::Index k = 0; k < a.cols(); ++k) {
-    const double d = static_cast<double>(a(i, k)) - static_cast<double>(b(j, k));
+  for (Eigen::Index k = 0; k < a.values.cols(); ++k) {
+    const double d =
+        sa * static_cast<double>(a.values(i, k)) - sb * static_cast<double>(b.values(j, k));
     sum += d * d;
   }
   return std::sqrt(sum);
 }
 
-// Two float candidates, re-measured in double and reordered if float rounding swapped them.
-Nearest refine(const RowMatrixXf& query, Eigen::Index row, const RowMatrixXf& others,
-               std::uint32_t best, std::uint32_t second) {
-  Nearest n;
-  n.index = best;
-  if (best == kNoRow) return n;
-  n.distance = exact_distance(query, row, others, best);
-  if (second == kNoRow) return n;
-  n.second = exact_distance(query, row, others, second);
-  if (n.second < n.distance || (n.second == n.distance && second < best)) {
-    std::swap(n.distance, n.second);
-    n.index = second;
+void check_scale(const RowMatrixXf& rows, const Eigen::VectorXf& scale, const char* which) {
+  if (scale.size() != rows.rows()) {
+    throw Error(std::string("match_float: ") + std::to_string(scale.size()) + " scales for " +
+                std::to_string(rows.rows()) + " rows of the " + which + " set");
   }
+  if (!scale.allFinite() || (scale.array() < 0.0F).any()) {
+    throw Error(std::string("match_float: the ") + which + " set's scales must be finite and >= 0");
+  }
+}
+
+// Tiles of 64 rows of the first set by 512 columns of the second: the products (128 KB) and
+// the columns' packed chunk stay in L2 while they are scanned.
+constexpr int kTileRows = 64;
+constexpr int kChunkCols = 512;
+
+// bf16 holds every integer of magnitude <= 256 exactly, and float32 sums of their products
+// stay exact below 2^24, so such sets get the exact float32 products at the bf16 rate.
+bool lossless_in_bf16(const RowMatrixXf& m) {
+  return std::all_of(m.data(), m.data() + m.size(),
+                     [](float v) { return std::fabs(v) <= 256.0F && std::nearbyint(v) == v; });
+}
+
+// The two nearest of candidates (kNoRow ends the list), re-measured in double; ties: smaller
+// index, as the scan's own order.
+Nearest nearest_of(const FloatRows& query, Eigen::Index row, const FloatRows& others,
+                   const std::uint32_t* candidates, int count) {
+  std::array<std::pair<double, std::uint32_t>, 4> measured{};
+  int found = 0;
+  for (int c = 0; c < count && candidates[c] != kNoRow; ++c) {
+    measured[found++] = {exact_distance(query, row, others, candidates[c]), candidates[c]};
+  }
+  std::sort(measured.begin(), measured.begin() + found);
+  Nearest n;
+  if (found == 0) return n;
+  n.index = measured[0].second;
+  n.distance = measured[0].first;
+  if (found > 1) n.second = measured[1].first;
   return n;
 }
 
-struct Top2 {
-  float best = std::numeric_limits<float>::infinity();
-  float second = std::numeric_limits<float>::infinity();
-  std::uint32_t best_index = kNoRow;
-  std::uint32_t second_index = kNoRow;
+int round_up_16(Eigen::Index v) { return static_cast<int>((v + 15) / 16 * 16); }
 
-  // Strict comparisons keep the earliest index among equal values.
-  void add(float v, std::uint32_t index) {
-    if (v < second) {
-      if (v < best) {
-        second = best;
-        second_index = best_index;
-        best = v;
-        best_index = index;
-      } else {
-        second = v;
-        second_index = index;
-      }
+Eigen::VectorXf squared_norms(const FloatRows& rows) {
+  Eigen::VectorXf norms = rows.values.rowwise().squaredNorm();
+  if (rows.scale != nullptr) norms.array() *= rows.scale->array().square();
+  return norms;
+}
+
+MatchList match_float_rows(const FloatRows& a, const FloatRows& b, const MatchOptions& options) {
+  const RowMatrixXf& first = a.values;
+  const RowMatrixXf& second = b.values;
+  const Eigen::VectorXf first_norms = squared_norms(a);
+  const Eigen::VectorXf second_norms = squared_norms(b);
+  // Also catches values so large that the squared norms overflow the float products.
+  if (!first_norms.allFinite() || !second_norms.allFinite()) {
+    throw Error("match_float: descriptors must be finite (NaN, infinite or overflowing values)");
+  }
+
+  const auto n = static_cast<int>(first.rows());
+  const auto m = static_cast<int>(second.rows());
+  const int width = static_cast<int>(first.cols());
+  const fast::Isa isa = fast::detect_isa();
+  const bool bf16 =
+      isa == fast::Isa::kAvx512 && fast::precision_supported(isa, fast::Precision::kBFloat16);
+  const bool lossless = bf16 && lossless_in_bf16(first) && lossless_in_bf16(second);
+  const bool approximate = bf16 && !lossless && options.product == MatchOptions::Product::kBFloat16;
+  const fast::Precision precision =
+      lossless || approximate ? fast::Precision::kBFloat16 : fast::Precision::kFloat32;
+
+  // The second set packed once per chunk as a "layer" for the engine's SIMD product kernels.
+  std::vector<fast::PackedLinear> chunks;
+  if (width > 0) {
+    for (int c0 = 0; c0 < m; c0 += kChunkCols) {
+      chunks.push_back(fast::pack_linear(second.row(c0).data(), nullptr,
+                                         std::min(kChunkCols, m - c0), width, precision));
     }
   }
-};
+  const int padded = round_up_16(m);
+  std::vector<float> column_norms(static_cast<std::size_t>(padded),
+                                  std::numeric_limits<float>::infinity());
+  std::copy(second_norms.data(), second_norms.data() + m, column_norms.begin());
+  std::vector<float> column_scales;
+  if (b.scale != nullptr) {
+    column_scales.assign(static_cast<std::size_t>(padded), 0.0F);
+    std::copy(b.scale->data(), b.scale->data() + m, column_scales.begin());
+  }
+  std::vector<fast::LaneTop2> row_top(static_cast<std::size_t>(n), fast::make_lane_top2());
+  const std::size_t column_count = options.cross_check ? static_cast<std::size_t>(padded) : 0;
+  std::vector<float> column_best(column_count, std::numeric_limits<float>::infinity());
+  std::vector<float> column_second(column_count, std::numeric_limits<float>::infinity());
+  std::vector<std::uint32_t> column_best_index(column_count, kNoRow);
+  std::vector<std::uint32_t> column_second_index(column_count, kNoRow);
+  // Zeros where a product is never written (width 0, the padding past m).
+  std::vector<float> products(static_cast<std::size_t>(kTileRows) * kChunkCols, 0.0F);
+
+  for (int r0 = 0; r0 < n; r0 += kTileRows) {
+    const int rows = std::min(kTileRows, n - r0);
+    for (int c0 = 0; c0 < m; c0 += kChunkCols) {
+      if (width > 0) {
+        fast::linear(isa, chunks[static_cast<std::size_t>(c0 / kChunkCols)], first.row(r0).data(),
+                     rows, width, products.data(), kChunkCols, fast::Activation::kNone);
+      }
+      fast::DistanceTile tile;
+      tile.products = products.data();
+      tile.stride = kChunkCols;
+      tile.rows = rows;
+      tile.cols = round_up_16(std::min(kChunkCols, m - c0));
+      tile.row_norms = first_norms.data() + r0;
+      tile.col_norms = column_norms.data() + c0;
+      if (a.scale != nullptr) {
+        tile.row_scales = a.scale->data() + r0;
+        tile.col_scales = column_scales.data() + c0;
+      }
+      tile.first_row = static_cast<std::uint32_t>(r0);
+      tile.first_col = static_cast<std::uint32_t>(c0);
+      tile.row_top = row_top.data() + r0;
+      if (options.cross_check) {
+        tile.columns = {column_best.data() + c0, column_second.data() + c0,
+                        column_best_index.data() + c0, column_second_index.data() + c0};
+      }
+      fast::scan_distances(isa, tile);
+    }
+  }
+
+  // bf16 rounding may reorder close candidates: more of them are re-measured.
+  const int row_candidates = approximate ? 4 : 2;
+  std::vector<Nearest> nearest(static_cast<std::size_t>(n));
+  for (int i = 0; i < n; ++i) {
+    std::array<std::uint32_t, 4> candidates{};
+    fast::lane_candidates(row_top[static_cast<std::size_t>(i)], row_candidates, candidates.data());
+    nearest[static_cast<std::size_t>(i)] = nearest_of(a, i, b, candidates.data(), row_candidates);
+  }
+  std::vector<std::uint32_t> column_nearest(options.cross_check ? static_cast<std::size_t>(m) : 0,
+                                            kNoRow);
+  for (std::size_t j = 0; j < column_nearest.size(); ++j) {
+    const std::array<std::uint32_t, 2> candidates = {column_best_index[j], column_second_index[j]};
+    column_nearest[j] = nearest_of(b, static_cast<Eigen::Index>(j), a, candidates.data(), 2).index;
+  }
+  return select_matches(nearest, m >= 2, column_nearest, options);
+}
 
 }  // namespace
 
@@ -129,63 +244,20 @@ MatchList match_float(const RowMatrixXf& first, const RowMatrixXf& second,
                     "floats")) {
     return {};
   }
-  const Eigen::VectorXf first_norms = first.rowwise().squaredNorm();
-  const Eigen::VectorXf second_norms = second.rowwise().squaredNorm();
-  // Also catches values so large that the squared norms overflow the float products.
-  if (!first_norms.allFinite() || !second_norms.allFinite()) {
-    throw Error("match_float: descriptors must be finite (NaN, infinite or overflowing values)");
-  }
+  return match_float_rows({first}, {second}, options);
+}
 
-  const Eigen::Index n = first.rows();
-  const Eigen::Index m = second.rows();
-  std::vector<Top2> row_top(static_cast<std::size_t>(n));
-  std::vector<Top2> column_top(options.cross_check ? static_cast<std::size_t>(m) : 0);
-  // The products through the engine's SIMD kernels (second set packed once as a "layer");
-  // Eigen's own product is compiled for baseline x86-64 only.
-  const bool simd = first.cols() > 0;
-  const fast::Isa isa = fast::detect_isa();
-  const fast::PackedLinear others =
-      simd ? fast::pack_linear(second.data(), nullptr, static_cast<int>(m),
-                               static_cast<int>(second.cols()), fast::Precision::kFloat32)
-           : fast::PackedLinear{};
-  RowMatrixXf products(std::min(kTileRows, n), m);
-  for (Eigen::Index start = 0; start < n; start += kTileRows) {
-    const Eigen::Index rows = std::min(kTileRows, n - start);
-    if (simd) {
-      fast::linear(isa, others, first.row(start).data(), static_cast<int>(rows),
-                   static_cast<int>(first.cols()), products.data(), static_cast<int>(m),
-                   fast::Activation::kNone);
-    } else {
-      products.setZero();
-    }
-    for (Eigen::Index r = 0; r < rows; ++r) {
-      const Eigen::Index i = start + r;
-      const float* dots = products.row(r).data();
-      const float norm = first_norms[i];
-      Top2& top = row_top[static_cast<std::size_t>(i)];
-      for (Eigen::Index j = 0; j < m; ++j) {
-        const float squared = std::max(norm + second_norms[j] - 2.0F * dots[j], 0.0F);
-        top.add(squared, static_cast<std::uint32_t>(j));
-        // Tiles run in increasing i, so column ties also keep the smallest i.
-        if (options.cross_check) {
-          column_top[static_cast<std::size_t>(j)].add(squared, static_cast<std::uint32_t>(i));
-        }
-      }
-    }
+MatchList match_float(const RowMatrixXf& first, const Eigen::VectorXf& first_scale,
+                      const RowMatrixXf& second, const Eigen::VectorXf& second_scale,
+                      const MatchOptions& options) {
+  check_options(options, "match_float");
+  check_scale(first, first_scale, "first");
+  check_scale(second, second_scale, "second");
+  if (!check_shapes(first.rows(), first.cols(), second.rows(), second.cols(), "match_float",
+                    "floats")) {
+    return {};
   }
-
-  std::vector<Nearest> rows(static_cast<std::size_t>(n));
-  for (Eigen::Index i = 0; i < n; ++i) {
-    const Top2& t = row_top[static_cast<std::size_t>(i)];
-    rows[static_cast<std::size_t>(i)] = refine(first, i, second, t.best_index, t.second_index);
-  }
-  std::vector<std::uint32_t> column_nearest(column_top.size(), kNoRow);
-  for (std::size_t j = 0; j < column_top.size(); ++j) {
-    const Top2& t = column_top[j];
-    column_nearest[j] =
-        refine(second, static_cast<Eigen::Index>(j), first, t.best_index, t.second_index).index;
-  }
-  return select_matches(rows, m >= 2, column_nearest, options);
+  return match_float_rows({first, &first_scale}, {second, &second_scale}, options);
 }
 
 // ----- binary -----
@@ -227,13 +299,25 @@ MatchList match_binary(const RowMatrixXu8& first, const RowMatrixXu8& second,
   return select_matches(rows, m >= 2, column_nearest, options);
 }
 
+namespace {
+
+// A set's row scales, ones where it has none.
+Eigen::VectorXf scales_of(const MatchableDescriptors& d) {
+  return d.row_scale.size() == 0 ? Eigen::VectorXf::Ones(d.floats.rows()) : d.row_scale;
+}
+
+}  // namespace
+
 MatchList match_descriptors(const MatchableDescriptors& first, const MatchableDescriptors& second,
                             const MatchOptions& options) {
   if (first.binary != second.binary) {
     throw Error("match_descriptors: binary descriptors cannot be matched with float ones");
   }
-  return first.binary ? match_binary(first.bits, second.bits, options)
-                      : match_float(first.floats, second.floats, options);
+  if (first.binary) return match_binary(first.bits, second.bits, options);
+  if (first.row_scale.size() == 0 && second.row_scale.size() == 0) {
+    return match_float(first.floats, second.floats, options);
+  }
+  return match_float(first.floats, scales_of(first), second.floats, scales_of(second), options);
 }
 
 std::vector<double> match_distances(const MatchableDescriptors& first,
@@ -249,6 +333,10 @@ std::vector<double> match_distances(const MatchableDescriptors& first,
     throw Error("match_distances: rows of " + std::to_string(first_cols) + " and " +
                 std::to_string(second_cols) + " columns");
   }
+  const Eigen::VectorXf first_scale = first.binary ? Eigen::VectorXf() : scales_of(first);
+  const Eigen::VectorXf second_scale = first.binary ? Eigen::VectorXf() : scales_of(second);
+  const FloatRows first_rows_of{first.floats, &first_scale};
+  const FloatRows second_rows_of{second.floats, &second_scale};
   std::vector<double> distances;
   distances.reserve(matches.size());
   for (const auto& [i, j] : matches) {
@@ -258,7 +346,7 @@ std::vector<double> match_distances(const MatchableDescriptors& first,
                   std::to_string(second_rows) + " rows");
     }
     if (!first.binary) {
-      distances.push_back(exact_distance(first.floats, i, second.floats, j));
+      distances.push_back(exact_distance(first_rows_of, i, second_rows_of, j));
       continue;
     }
     int bits = 0;

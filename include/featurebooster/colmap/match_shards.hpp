@@ -39,14 +39,16 @@ std::uint64_t pair_list_digest(const std::vector<std::pair<image_t, image_t>>& p
 std::vector<int> deal_pairs(const std::vector<std::uint64_t>& costs, int num_shards);
 
 // A shard file. Little-endian binary:
-//   "FBSHARD\0", uint32 version (1)
+//   "FBSHARD\0", uint32 version (2)
 //   uint64 image list digest, uint64 pair list digest, uint64 number of dealt pairs (all shards)
 //   uint32 num_shards, uint32 shard_index
 //   the options: uint8 has max_ratio, float64 max_ratio, uint8 has max_distance, float64
-//   max_distance, uint8 cross_check; strings (uint32 length, bytes): raw_feature, descriptor kind,
+//   max_distance, uint8 cross_check, uint8 float product (0 exact, 1 bf16); strings (uint32
+//   length, bytes): raw_feature, descriptor kind,
 //   model; uint32 descriptor width
-//   uint64 number of pairs, then per pair: uint32 image_id1, uint32 image_id2, uint32 count,
-//   count x 2 uint32 (the keypoint indices of image 1 and image 2)
+//   uint64 number of pairs, then per pair, in dealt order: uint64 its position in the dealt list,
+//   uint32 image_id1, uint32 image_id2, uint32 count, count x 2 uint32 (the keypoint indices of
+//   image 1 and image 2)
 // and nothing after the last pair.
 struct MatchShardFile {
   std::uint64_t image_list_digest = 0;
@@ -58,6 +60,9 @@ struct MatchShardFile {
   std::string raw_feature = "sift";
   DescriptorState state;  // what was matched
   std::vector<std::pair<image_t, image_t>> pairs;
+  // Each pair's position in the dealt list (increasing): import_matches puts the pairs of all
+  // shards back in that order, the order one unsharded match verifies them in.
+  std::vector<std::uint64_t> positions;
   std::vector<MatchList> matches;  // one list per pair
 };
 

@@ -45,7 +45,8 @@ BoostDatabaseSummary boost_database(const BoostDatabaseOptions& options);
 // Puts the original SIFT descriptors back; returns the number of images restored.
 std::size_t restore_database(const std::string& database_path);
 
-// `raw_feature` ("sift" or "rootsift") says how raw COLMAP SIFT is turned into floats.
+// `raw_feature` ("sift" or "rootsift") says how raw COLMAP SIFT is turned into floats ("sift":
+// the bytes with row_scale 1 / norm, i.e. L2-normalised SIFT).
 // `image` names the image in errors. A featureless image (0 rows) decodes to 0 rows.
 MatchableDescriptors decode_descriptors(const DescriptorBlob& blob, const DescriptorState& state,
                                         const std::string& raw_feature,
@@ -61,6 +62,7 @@ struct MatchPairsOptions {
   std::optional<double> max_ratio;        // unset: the registry default; >= 1: no ratio test
   std::optional<double> max_distance;     // unset: the registry default; < 0: no distance test
   bool cross_check = true;
+  MatchOptions::Product float_product = MatchOptions::Product::kExact;  // see MatchOptions
   std::string raw_feature = "sift";  // for databases that hold COLMAP's own SIFT
   int num_threads = 0;
   Progress progress;
@@ -117,7 +119,7 @@ struct ImportMatchesOptions {
 
 struct ImportMatchesSummary {
   int num_shards = 0;
-  std::vector<std::pair<image_t, image_t>> pairs;  // written, in shard order
+  std::vector<std::pair<image_t, image_t>> pairs;  // written, in the order they were dealt from
   std::size_t num_matches = 0;
 };
 

@@ -21,15 +21,29 @@ struct MatchOptions {
   std::optional<double>
       max_distance;          // keep when best <= max_distance (L2 for float, bits for binary)
   bool cross_check = false;  // keep only mutual nearest neighbours (ties: smallest i)
+  // Float sets only. kExact: float32 products (bf16 ones where that is lossless: every value
+  // an integer of magnitude <= 256, as SIFT bytes are, on a CPU with AVX512-BF16). kBFloat16:
+  // bf16 products on such a CPU for any values, twice the rate; the four nearest candidates
+  // per row and two per column are re-measured exactly, so nearly all matches are the exact
+  // ones (benchmarks/match_throughput.py measures how many).
+  enum class Product { kExact, kBFloat16 };
+  Product product = Product::kExact;
 };
 
 // (index into the first set, index into the second set), ordered by the first index.
 using MatchList = std::vector<std::array<std::uint32_t, 2>>;
 
 // Float descriptors (rows), Euclidean distance. Candidates come from blocked dense products
-// (||a||^2 + ||b||^2 - 2 a.b) over row tiles of the first set, so memory stays bounded; the two
-// nearest are then re-measured exactly in double, so thresholds see true distances.
+// (||a||^2 + ||b||^2 - 2 a.b) over tiles of both sets, so memory stays bounded, scanned in SIMD
+// for the nearest per row and column; the candidates are then re-measured exactly in double,
+// so thresholds see true distances.
 MatchList match_float(const RowMatrixXf& first, const RowMatrixXf& second,
+                      const MatchOptions& options);
+// The same for scaled rows: row i of the first set is first_scale[i] * first.row(i) (scales
+// finite and >= 0, one per row, else Error). COLMAP's SIFT bytes with 1 / their norm as scales
+// are the L2-normalised SIFT vectors, and their integer products are exact at the bf16 rate.
+MatchList match_float(const RowMatrixXf& first, const Eigen::VectorXf& first_scale,
+                      const RowMatrixXf& second, const Eigen::VectorXf& second_scale,
                       const MatchOptions& options);
 
 // Binary descriptors packed in bytes (e.g. 32 bytes = 256 bits), Hamming distance; any byte width
@@ -41,6 +55,7 @@ MatchList match_binary(const RowMatrixXu8& first, const RowMatrixXu8& second,
 struct MatchableDescriptors {
   bool binary = false;
   RowMatrixXf floats;
+  Eigen::VectorXf row_scale;  // empty, or floats.row(i) * row_scale[i] is descriptor i
   RowMatrixXu8 bits;
 };
 // match_binary() of the bits or match_float() of the floats; both sets must be of one kind.
