@@ -372,6 +372,52 @@ TEST(Kernels, RejectsBadArguments) {
   EXPECT_EQ(y[0], 3.0F);  // no bias given: zero
 }
 
+TEST(Kernels, BytesGiveExactIntegerProducts) {
+  // SIFT-like byte rows (0 and 255 included) at widths with and without a 16-value tail, and
+  // row / output counts around the microkernel's 8 x 32 blocks: every product exact.
+  std::mt19937 rng(21);
+  std::uniform_int_distribution<int> byte(0, 255);
+  for (const int in : {1, 4, 13, 128, 256}) {
+    for (const auto& [rows, out] : {std::pair{1, 1}, std::pair{9, 33}, std::pair{17, 512}}) {
+      SCOPED_TRACE(std::to_string(in) + " inputs, " + std::to_string(rows) + " x " +
+                   std::to_string(out));
+      std::vector<float> x(static_cast<std::size_t>(rows) * in);
+      std::vector<float> w(static_cast<std::size_t>(out) * in);
+      for (float& v : x) v = static_cast<float>(byte(rng));
+      for (float& v : w) v = static_cast<float>(byte(rng));
+      x[0] = 255.0F;
+      w[0] = 255.0F;
+      const PackedLinear packed = fast::pack_bytes(w.data(), out, in);
+      if (!fast::bytes_supported(Isa::kAvx512)) {
+        std::vector<float> y(static_cast<std::size_t>(rows) * out);
+        EXPECT_THROW(fast::linear_bytes(Isa::kAvx512, packed, x.data(), rows, in, y.data(), out),
+                     featurebooster::Error);
+        continue;
+      }
+      std::vector<float> y(static_cast<std::size_t>(rows) * out, kSentinel);
+      fast::linear_bytes(Isa::kAvx512, packed, x.data(), rows, in, y.data(), out);
+      for (int r = 0; r < rows; ++r) {
+        for (int o = 0; o < out; ++o) {
+          long exact = 0;
+          for (int k = 0; k < in; ++k) {
+            exact += static_cast<long>(x[static_cast<std::size_t>(r) * in + k]) *
+                     static_cast<long>(w[static_cast<std::size_t>(o) * in + k]);
+          }
+          ASSERT_EQ(y[static_cast<std::size_t>(r) * out + o], static_cast<float>(exact))
+              << "row " << r << ", output " << o;
+        }
+      }
+    }
+  }
+  for (const Isa isa : {Isa::kGeneric, Isa::kAvx2}) EXPECT_FALSE(fast::bytes_supported(isa));
+  const float not_a_byte[] = {1.0F, 2.5F};
+  EXPECT_THROW(fast::pack_bytes(not_a_byte, 1, 2), featurebooster::Error);
+  const float negative[] = {-1.0F, 2.0F};
+  EXPECT_THROW(fast::pack_bytes(negative, 1, 2), featurebooster::Error);
+  std::vector<float> wide(257, 1.0F);
+  EXPECT_THROW(fast::pack_bytes(wide.data(), 1, 257), featurebooster::Error);
+}
+
 // Sets FEATUREBOOSTER_ISA for one scope, restoring the previous value.
 class ScopedIsaEnv {
  public:

@@ -110,11 +110,31 @@ constexpr int kTileRows = 64;
 constexpr int kChunkCols = 512;
 
 // bf16 holds every integer of magnitude <= 256 exactly, and float32 sums of their products
-// stay exact below 2^24, so such sets get the exact float32 products at the bf16 rate.
+// stay exact below 2^24, so such sets get the exact float32 products at the bf16 rate; sets of
+// bytes (integers in [0, 255], as SIFT) at the int8 rate where AVX512-VNNI has them.
 bool lossless_in_bf16(const RowMatrixXf& m) {
   return std::all_of(m.data(), m.data() + m.size(),
                      [](float v) { return std::fabs(v) <= 256.0F && std::nearbyint(v) == v; });
 }
+bool all_bytes(const RowMatrixXf& m) {
+  return std::all_of(m.data(), m.data() + m.size(),
+                     [](float v) { return v >= 0.0F && v <= 255.0F && std::nearbyint(v) == v; });
+}
+
+// The product kernel for one match: exact bytes, or the fast engine's float32 / bf16 linear.
+struct Products {
+  fast::Isa isa = fast::Isa::kGeneric;
+  bool bytes = false;
+  std::vector<fast::PackedLinear> chunks;  // the second set, kChunkCols rows each
+
+  void run(std::size_t chunk, const float* x, int rows, int width, float* y) const {
+    if (bytes) {
+      fast::linear_bytes(isa, chunks[chunk], x, rows, width, y, kChunkCols);
+    } else {
+      fast::linear(isa, chunks[chunk], x, rows, width, y, kChunkCols, fast::Activation::kNone);
+    }
+  }
+};
 
 // The two nearest of candidates (kNoRow ends the list), re-measured in double; ties: smaller
 // index, as the scan's own order.
@@ -164,11 +184,17 @@ MatchList match_float_rows(const FloatRows& a, const FloatRows& b, const MatchOp
       lossless || approximate ? fast::Precision::kBFloat16 : fast::Precision::kFloat32;
 
   // The second set packed once per chunk as a "layer" for the engine's SIMD product kernels.
-  std::vector<fast::PackedLinear> chunks;
+  Products products_of;
+  products_of.isa = isa;
+  products_of.bytes =
+      fast::bytes_supported(isa) && width <= 256 && all_bytes(first) && all_bytes(second);
   if (width > 0) {
     for (int c0 = 0; c0 < m; c0 += kChunkCols) {
-      chunks.push_back(fast::pack_linear(second.row(c0).data(), nullptr,
-                                         std::min(kChunkCols, m - c0), width, precision));
+      const int rows = std::min(kChunkCols, m - c0);
+      products_of.chunks.push_back(
+          products_of.bytes
+              ? fast::pack_bytes(second.row(c0).data(), rows, width)
+              : fast::pack_linear(second.row(c0).data(), nullptr, rows, width, precision));
     }
   }
   const int padded = round_up_16(m);
@@ -193,8 +219,8 @@ MatchList match_float_rows(const FloatRows& a, const FloatRows& b, const MatchOp
     const int rows = std::min(kTileRows, n - r0);
     for (int c0 = 0; c0 < m; c0 += kChunkCols) {
       if (width > 0) {
-        fast::linear(isa, chunks[static_cast<std::size_t>(c0 / kChunkCols)], first.row(r0).data(),
-                     rows, width, products.data(), kChunkCols, fast::Activation::kNone);
+        products_of.run(static_cast<std::size_t>(c0 / kChunkCols), first.row(r0).data(), rows,
+                        width, products.data());
       }
       fast::DistanceTile tile;
       tile.products = products.data();

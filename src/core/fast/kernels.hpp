@@ -54,6 +54,13 @@ PackedLinear pack_linear(const float* weight, const float* bias, int out, int in
 // buffers are reused. A product of x diag(scale) becomes one of x alone.
 void scale_inputs(const PackedLinear& w, const float* scale, PackedLinear& out);
 
+// Rows of bytes held as floats (every value an integer in [0, 255], as COLMAP's SIFT): weight
+// (out x in) packed for linear_bytes() as int8 b - 128 in the int8 layout. Throws Error for a
+// value that is not such an integer.
+PackedLinear pack_bytes(const float* weight, int out, int in);
+// Whether linear_bytes() runs: AVX-512 with VNNI.
+bool bytes_supported(Isa isa);
+
 enum class Activation { kNone, kReLU };
 
 // y[r, 0..out) = act(sum_k x[r, k] * W[o, k] + b[o]) (+ residual[r, o] when residual is not
@@ -62,6 +69,13 @@ enum class Activation { kNone, kReLU };
 void linear(Isa isa, const PackedLinear& w, const float* x, int rows, int x_stride, float* y,
             int y_stride, Activation activation, const float* residual = nullptr,
             int residual_stride = 0);
+
+// y = x W^T exactly, for x (rows of bytes as floats, as pack_bytes() takes) and W from
+// pack_bytes(): uint8 x int8 products (vpdpbusd) at four times the float32 rate, plus 128 times
+// each row's sum; every value is exact below 2^24 (in <= 256). Throws Error unless
+// bytes_supported(isa).
+void linear_bytes(Isa isa, const PackedLinear& w, const float* x, int rows, int x_stride, float* y,
+                  int y_stride);
 
 // The AFT step of one tile straight from its query/key/value product, without storing the
 // product: gates = sigmoid(query) (rows x d, contiguous) and the tile's running pool, per

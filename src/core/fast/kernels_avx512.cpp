@@ -223,6 +223,27 @@ struct Bf16 {
   }
 };
 
+// acc = the block's uint8 quads . w's int8 quads over all inputs, for the Int8 and Bytes kernels.
+template <int M, int NV>
+[[gnu::always_inline]] inline void accumulate_int8(const Block& b, int col, __m512i (&acc)[M][NV]) {
+  const PackedLinear& w = *b.w;
+  for (int i = 0; i < M; ++i) {
+    for (int j = 0; j < NV; ++j) acc[i][j] = _mm512_setzero_si512();
+  }
+  const int quads = w.in_padded / 4;
+  const auto panel = static_cast<std::ptrdiff_t>(quads) * kVecInt8;
+  const std::int8_t* wk = w.i8.data() + panel_index(quads, col, 0, 4);
+  if (quads < 1) __builtin_unreachable();  // as in F32: no accumulators on the stack
+  for (int kq = 0; kq < quads; ++kq, wk += kVecInt8) {
+    __m512i wv[NV];
+    for (int j = 0; j < NV; ++j) wv[j] = _mm512_loadu_si512(wk + panel * j);
+    for (int i = 0; i < M; ++i) {
+      const __m512i xv = _mm512_set1_epi32(b.packed[i * b.packed_stride + kq]);
+      for (int j = 0; j < NV; ++j) acc[i][j] = dpbusd(acc[i][j], xv, wv[j]);
+    }
+  }
+}
+
 // x quantised per row to uint8 (q = round(x / scale) + 128), as one int32 per quad.
 struct Int8 {
   static int packed_stride(const PackedLinear& w) { return round_up(w.in, kLanes) / 4; }
@@ -264,21 +285,7 @@ struct Int8 {
   static void run(const Block& b, int col) {
     const PackedLinear& w = *b.w;
     __m512i acc[M][NV];
-    for (int i = 0; i < M; ++i) {
-      for (int j = 0; j < NV; ++j) acc[i][j] = _mm512_setzero_si512();
-    }
-    const int quads = w.in_padded / 4;
-    const auto panel = static_cast<std::ptrdiff_t>(quads) * kVecInt8;
-    const std::int8_t* wk = w.i8.data() + panel_index(quads, col, 0, 4);
-    if (quads < 1) __builtin_unreachable();  // as in F32: no accumulators on the stack
-    for (int kq = 0; kq < quads; ++kq, wk += kVecInt8) {
-      __m512i wv[NV];
-      for (int j = 0; j < NV; ++j) wv[j] = _mm512_loadu_si512(wk + panel * j);
-      for (int i = 0; i < M; ++i) {
-        const __m512i xv = _mm512_set1_epi32(b.packed[i * b.packed_stride + kq]);
-        for (int j = 0; j < NV; ++j) acc[i][j] = dpbusd(acc[i][j], xv, wv[j]);
-      }
-    }
+    accumulate_int8<M, NV>(b, col, acc);
     // (acc - 128 * column_sum) * scale_row * scale_w + bias, as in the generic kernel.
     __m512 out[M][NV];
     for (int j = 0; j < NV; ++j) {
@@ -292,6 +299,45 @@ struct Int8 {
         const __m512 scale = _mm512_mul_ps(_mm512_set1_ps(b.scale[i]), scale_w);
         out[i][j] = _mm512_fmadd_ps(centred, scale, bias);
       }
+    }
+    store<M, NV>(b, col, out);
+  }
+};
+
+// x of bytes held as floats, as uint8 quads (zero padded); w from pack_bytes() holds b - 128,
+// so acc = sum x (b - 128) and the product is acc + 128 sum x (kept per row in Block::scale).
+struct Bytes {
+  static int packed_stride(const PackedLinear& w) { return round_up(w.in, kLanes) / 4; }
+
+  static void prepare(Block& b, int m) {
+    const int in = b.w->in;
+    for (int r = 0; r < m; ++r) {
+      const float* x = x_row(b, r);
+      auto* dst = reinterpret_cast<std::uint8_t*>(b.packed +
+                                                  static_cast<std::ptrdiff_t>(r) * b.packed_stride);
+      __m512 sum = _mm512_setzero_ps();
+      for (int k = 0; k < in; k += kLanes) {
+        const __m512 v = _mm512_maskz_loadu_ps(lane_mask(in - k), x + k);
+        sum = _mm512_add_ps(sum, v);
+        _mm_storeu_si128(reinterpret_cast<__m128i*>(dst + k),
+                         _mm512_maskz_cvtusepi32_epi8(kAll, to_int(v)));
+      }
+      alignas(64) float lanes[kLanes];
+      _mm512_store_ps(lanes, sum);
+      float total = 0.0F;  // integers below 2^16: exact in any order
+      for (const float l : lanes) total += l;
+      b.scale[r] = 128.0F * total;
+    }
+  }
+
+  template <int M, int NV>
+  static void run(const Block& b, int col) {
+    __m512i acc[M][NV];
+    accumulate_int8<M, NV>(b, col, acc);
+    __m512 out[M][NV];
+    for (int i = 0; i < M; ++i) {
+      const __m512 offset = _mm512_set1_ps(b.scale[i]);
+      for (int j = 0; j < NV; ++j) out[i][j] = _mm512_add_ps(to_float(acc[i][j]), offset);
     }
     store<M, NV>(b, col, out);
   }
@@ -338,7 +384,11 @@ void linear_avx512(const PackedLinear& w, const LinearArgs& args) {
       run<Bf16>(w, args);
       break;
     case Precision::kInt8:
-      run<Int8>(w, args);
+      if (args.bytes) {
+        run<Bytes>(w, args);
+      } else {
+        run<Int8>(w, args);
+      }
       break;
   }
 }

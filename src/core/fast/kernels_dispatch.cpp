@@ -81,6 +81,20 @@ Isa detect_isa() {
   throw Error("FEATUREBOOSTER_ISA=" + name + ": unknown, expected generic, avx2 or avx512");
 }
 
+namespace {
+
+detail::LinearArgs rows_args(const float* x, int rows, int x_stride, float* y, int y_stride) {
+  detail::LinearArgs args;
+  args.x = x;
+  args.rows = rows;
+  args.x_stride = x_stride;
+  args.y = y;
+  args.y_stride = y_stride;
+  return args;
+}
+
+}  // namespace
+
 void linear(Isa isa, const PackedLinear& w, const float* x, int rows, int x_stride, float* y,
             int y_stride, Activation activation, const float* residual, int residual_stride) {
   if (rows < 0) throw Error("linear: negative row count");
@@ -93,12 +107,7 @@ void linear(Isa isa, const PackedLinear& w, const float* x, int rows, int x_stri
       (residual != nullptr && residual_stride < w.out)) {
     throw Error("linear: null pointer or row stride below the width");
   }
-  detail::LinearArgs args;
-  args.x = x;
-  args.rows = rows;
-  args.x_stride = x_stride;
-  args.y = y;
-  args.y_stride = y_stride;
+  detail::LinearArgs args = rows_args(x, rows, x_stride, y, y_stride);
   args.relu = activation == Activation::kReLU;
   args.residual = residual;
   args.residual_stride = residual_stride;
@@ -113,6 +122,28 @@ void linear(Isa isa, const PackedLinear& w, const float* x, int rows, int x_stri
       detail::linear_avx512(w, args);
       break;
   }
+}
+
+bool bytes_supported(Isa isa) {
+  return isa == Isa::kAvx512 && isa_supported(isa) && cpu().avx512_vnni;
+}
+
+void linear_bytes(Isa isa, const PackedLinear& w, const float* x, int rows, int x_stride, float* y,
+                  int y_stride) {
+  if (!bytes_supported(isa)) {
+    throw Error("linear_bytes: needs AVX-512 VNNI, not " + isa_name(isa) + " on this CPU");
+  }
+  if (w.precision != Precision::kInt8 || w.in > 256) {
+    throw Error("linear_bytes: weights not packed by pack_bytes()");
+  }
+  if (rows < 0) throw Error("linear_bytes: negative row count");
+  if (rows == 0) return;
+  if (x == nullptr || y == nullptr || x_stride < w.in || y_stride < w.out) {
+    throw Error("linear_bytes: null pointer or row stride below the width");
+  }
+  detail::LinearArgs args = rows_args(x, rows, x_stride, y, y_stride);
+  args.bytes = true;
+  detail::linear_avx512(w, args);
 }
 
 bool aft_fusable(Isa isa, int d) { return isa == Isa::kAvx512 && d > 0 && d % 32 == 0; }

@@ -22,6 +22,7 @@ struct LinearArgs {
   int residual_stride = 0;
   const AftOutputs* aft = nullptr;  // linear_aft(): y and residual unused
   int aft_d = 0;
+  bool bytes = false;  // linear_bytes(): int8 weights from pack_bytes(), x of bytes
 };
 
 // Each expects rows > 0 and a precision that precision_supported() accepts for its ISA.

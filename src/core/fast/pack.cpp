@@ -116,6 +116,34 @@ PackedLinear pack_linear(const float* weight, const float* bias, int out, int in
   return p;
 }
 
+PackedLinear pack_bytes(const float* weight, int out, int in) {
+  if (weight == nullptr || out <= 0 || in <= 0 || in > 256) {
+    throw Error("pack_bytes: need a weight of positive size with at most 256 inputs, got " +
+                std::to_string(out) + " x " + std::to_string(in));
+  }
+  PackedLinear p;
+  p.in = in;
+  p.out = out;
+  p.precision = Precision::kInt8;
+  p.out_padded = round_up(out, 16);
+  p.in_padded = round_up(in, 4);
+  p.bias.assign(p.out_padded, 0.0F);
+  p.scale.assign(p.out_padded, 1.0F);
+  p.column_sum.assign(p.out_padded, 0);
+  p.i8.assign(static_cast<std::size_t>(p.in_padded) * p.out_padded, 0);
+  for (int o = 0; o < out; ++o) {
+    for (int k = 0; k < in; ++k) {
+      const float v = weight[index(o, in, k, 1)];
+      if (!(v >= 0.0F && v <= 255.0F) || std::nearbyint(v) != v) {
+        throw Error("pack_bytes: " + std::to_string(v) + " is not an integer in [0, 255]");
+      }
+      p.i8[detail::panel_index(p.in_padded / 4, o, k / 4, 4) + k % 4] =
+          static_cast<std::int8_t>(static_cast<int>(v) - 128);
+    }
+  }
+  return p;
+}
+
 void scale_inputs(const PackedLinear& w, const float* scale, PackedLinear& out) {
   if (w.precision != Precision::kFloat32) throw Error("scale_inputs: float32 weights only");
   out.in = w.in;
