@@ -6,8 +6,8 @@
 
 With --baseline_path (another build's colmap_boost) both builds run in alternating rounds on
 the same databases and each row gets the candidate / baseline rate (this VM's speed drifts, so
-only such side-by-side ratios compare builds). --float_product exact,bf16 also times the bf16
-product and prints how many of its matches are the exact path's. --fma_peak_path runs
+only such side-by-side ratios compare builds). --float_product exact,bf16,int8 also times the
+bf16 and int8 products and prints how many of their matches are the exact path's. --fma_peak_path runs
 benchmarks/fma_peak first, so rates can be read against this CPU's float32 peak of the moment.
 """
 import argparse
@@ -69,8 +69,13 @@ def make_binary_database(path, rng):
     db.close()
 
 
-def make_boosted_float_database(path, rng):
-    """The same database with unit 256-float descriptors, as SIFT+Boost-F leaves them: every
+# Float widths of the boosted kinds: SIFT+Boost-F and ALIKE+Boost-F leave 128 floats,
+# SuperPoint+Boost-F 256.
+BOOSTED = {"boosted": (128, "SIFT+Boost-F"), "boosted256": (256, "SuperPoint+Boost-F")}
+
+
+def make_boosted_float_database(path, rng, width, model):
+    """The same database with unit float rows of `width`, as `model` leaves them: every
     second image's rows are noisy copies of the first image's, so there are true matches."""
     db = sqlite3.connect(path)
     rows = db.execute("SELECT image_id, rows FROM descriptors ORDER BY image_id").fetchall()
@@ -78,16 +83,17 @@ def make_boosted_float_database(path, rng):
     for image_id, n in rows:
         values = []
         for r in range(n):
-            v = [rng.gauss(0.0, 1.0) for _ in range(256)]
+            v = [rng.gauss(0.0, 1.0) for _ in range(width)]
             if base is not None and r % 2 == 0:
                 v = [b + 0.02 * x for b, x in zip(base[r % len(base)], v)]  # |x| ~ 16
             norm = sum(x * x for x in v) ** 0.5
             values.append([x / norm for x in v])
         if base is None:
             base = values
-        db.execute("UPDATE descriptors SET cols = 1024, data = ? WHERE image_id = ?",
-                   (struct.pack("<%df" % (n * 256), *[x for row in values for x in row]), image_id))
-    set_state(db, "float32", "SIFT+Boost-F", 256)
+        db.execute("UPDATE descriptors SET cols = ?, data = ? WHERE image_id = ?",
+                   (4 * width, struct.pack("<%df" % (n * width), *[x for row in values for x in row]),
+                    image_id))
+    set_state(db, "float32", model, width)
     db.commit()
     db.close()
 
@@ -140,7 +146,7 @@ def record(row, **fields):
 
 
 def real_rows(args, tmp, products):
-    """The real database raw and boosted: rates of each product, and the bf16 agreement."""
+    """The real database raw and boosted: rates of each product, and each reduced product's agreement."""
     raw = os.path.join(tmp, "real.db")
     shutil.copy(args.real_database_path, raw)
     boosted = os.path.join(tmp, "real-boosted.db")
@@ -155,7 +161,7 @@ def real_rows(args, tmp, products):
             extra = [] if product == "exact" else ["--float_product", product]
             seconds, rate, out_db = run_match(args.colmap_boost, path, args.num_threads, extra)
             row = "| %d images, %.0f keypoints | colmap_boost match (%s%s) | %.2f | %.1f |" % (
-                images, keypoints, label, ", bf16 product" if extra else "", seconds, rate)
+                images, keypoints, label, ", %s product" % product if extra else "", seconds, rate)
             if args.baseline_path:
                 row += " |"
             if product == "exact":
@@ -176,14 +182,15 @@ def main():
     add_renamed(p, "--colmap_boost_path", "--colmap_boost", dest="colmap_boost", default=shutil.which("colmap_boost") or "colmap_boost")
     p.add_argument("--baseline_path", help="another build's colmap_boost, run alternately")
     p.add_argument("--rounds", type=int, default=1, help="alternating rounds (median rate kept)")
-    p.add_argument("--float_product", default="exact", help="exact and/or bf16, comma-separated")
-    p.add_argument("--kinds", default="sift,boosted,binary",
-                   help="databases to time: sift (COLMAP SIFT as floats), boosted (256 floats), binary")
+    p.add_argument("--float_product", default="exact", help="exact, bf16 and/or int8, comma-separated")
+    p.add_argument("--kinds", default="sift,boosted,boosted256,binary",
+                   help="databases to time: sift (COLMAP SIFT as floats), boosted (128 floats, as "
+                        "SIFT+Boost-F), boosted256 (256 floats, as SuperPoint+Boost-F), binary")
     p.add_argument("--skip_colmap", action="store_true", help="do not time colmap exhaustive_matcher")
     p.add_argument("--fma_peak_path", help="benchmarks/fma_peak of this build, run first")
     p.add_argument("--real_database_path",
                    help="a COLMAP database of real photos (SIFT): also time it raw and boosted "
-                        "(--model), and count how many exact matches the bf16 product keeps")
+                        "(--model), and count how many exact matches each reduced product keeps")
     p.add_argument("--model", default="SIFT+Boost-F", help="the booster for --real_database_path")
     p.add_argument("--output_path", help="also write the rows as JSON (for benchmarks/scale_projection.py)")
     args = p.parse_args()
@@ -198,7 +205,8 @@ def main():
     print("| features | matcher | wall s (whole command) | pairs/s (matching) |"
           + (" / baseline |" if args.baseline_path else "") + " same matches as exact |")
     print("|---|---|---|---|" + ("---|" if args.baseline_path else "") + "---|")
-    labels = {"sift": "SIFT floats, L2", "boosted": "256 floats, L2", "binary": "256 bits, Hamming"}
+    labels = {"sift": "SIFT floats, L2", "boosted": "128 floats, L2", "boosted256": "256 floats, L2",
+              "binary": "256 bits, Hamming"}
     with tempfile.TemporaryDirectory() as tmp:
         if args.real_database_path:
             real_rows(args, tmp, products)
@@ -219,10 +227,11 @@ def main():
                 databases["binary"] = base + ".binary"
                 shutil.copy(base, databases["binary"])
                 make_binary_database(databases["binary"], rng)
-            if "boosted" in kinds:
-                databases["boosted"] = base + ".boosted"
-                shutil.copy(base, databases["boosted"])
-                make_boosted_float_database(databases["boosted"], rng)
+            for kind, (width, model) in BOOSTED.items():
+                if kind in kinds:
+                    databases[kind] = base + "." + kind
+                    shutil.copy(base, databases[kind])
+                    make_boosted_float_database(databases[kind], rng, width, model)
             for kind in kinds:
                 for product in (products if kind != "binary" else ["exact"]):
                     extra = [] if product == "exact" else ["--float_product", product]
@@ -236,7 +245,7 @@ def main():
                         if args.baseline_path:
                             ratios.append(rate / old_rate)
                     rate, seconds = sorted(runs)[len(runs) // 2]
-                    label = "colmap_boost match (%s%s)" % (labels[kind], ", bf16 product" if extra else "")
+                    label = "colmap_boost match (%s%s)" % (labels[kind], ", %s product" % product if extra else "")
                     row = "| %d | %s | %.2f | %.1f |" % (n, label, seconds, rate)
                     if args.baseline_path:
                         row += " %.2f |" % sorted(ratios)[len(ratios) // 2]

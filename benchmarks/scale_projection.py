@@ -13,7 +13,8 @@ import json
 IMAGES = (1000, 10000)
 NEIGHBOURS = 50
 CLUSTERS = ((1, 2), (10, 32), (100, 32))  # (nodes, cores per node)
-LABELS = {"sift": "COLMAP SIFT as floats", "boosted": "256 floats (SIFT+Boost-F)",
+LABELS = {"sift": "COLMAP SIFT as floats", "boosted": "128 floats (SIFT+Boost-F)",
+          "boosted256": "256 floats (SuperPoint+Boost-F)",
           "binary": "256 bits (SIFT+Boost-B, ORB+Boost-B)"}
 
 
@@ -35,7 +36,9 @@ def main():
     args = p.parse_args()
     with open(args.results, encoding="utf-8") as f:
         results = json.load(f)
-    rows = [r for r in results["rows"] if r["database"] == "synthetic" and r["descriptors"] in LABELS]
+    # Raw SIFT's exact path already multiplies bytes: its bf16 and int8 rows are the same path.
+    rows = [r for r in results["rows"] if r["database"] == "synthetic" and r["descriptors"] in LABELS
+            and not (r["descriptors"] == "sift" and r["product"] != "exact")]
     for n in IMAGES:
         modes = (("exhaustive", n * (n - 1) // 2), ("%d neighbours" % NEIGHBOURS, n * NEIGHBOURS))
         print("**%d images** (%d exhaustive pairs, at most %d with %d neighbours)\n"

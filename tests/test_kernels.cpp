@@ -11,6 +11,7 @@
 #include <random>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "fast/kernels.hpp"
@@ -416,6 +417,29 @@ TEST(Kernels, BytesGiveExactIntegerProducts) {
   EXPECT_THROW(fast::pack_bytes(negative, 1, 2), featurebooster::Error);
   std::vector<float> wide(257, 1.0F);
   EXPECT_THROW(fast::pack_bytes(wide.data(), 1, 257), featurebooster::Error);
+}
+
+// Which sets the matcher multiplies as bytes, or exactly in bf16: the edges of both ranges,
+// fractions and NaN, and a bad value in a later chunk of the one-pass check.
+TEST(Kernels, IntegerKindTellsBytesAndBf16ExactIntegersApart) {
+  const auto kind = [](std::vector<float> v) {
+    const fast::IntegerKind k = fast::integer_kind(v.data(), v.size());
+    return std::make_pair(k.bytes, k.exact_in_bf16);
+  };
+  EXPECT_EQ(kind({0.0F, 1.0F, 255.0F}), std::make_pair(true, true));
+  EXPECT_EQ(kind({}), std::make_pair(true, true));
+  EXPECT_EQ(kind({3.0F, 256.0F}), std::make_pair(false, true));
+  EXPECT_EQ(kind({-256.0F, 7.0F}), std::make_pair(false, true));
+  EXPECT_EQ(kind({3.0F, 257.0F}), std::make_pair(false, false));
+  EXPECT_EQ(kind({3.0F, 2.5F}), std::make_pair(false, false));
+  EXPECT_EQ(kind({3.0F, -0.5F}), std::make_pair(false, false));
+  EXPECT_EQ(kind({std::nanf(""), 1.0F}), std::make_pair(false, false));
+  EXPECT_EQ(kind({1e9F}), std::make_pair(false, false));
+  std::vector<float> late(1000, 200.0F);
+  late[700] = 199.5F;
+  EXPECT_EQ(kind(late), std::make_pair(false, false));
+  late[700] = -1.0F;
+  EXPECT_EQ(kind(late), std::make_pair(false, true));
 }
 
 // Sets FEATUREBOOSTER_ISA for one scope, restoring the previous value.

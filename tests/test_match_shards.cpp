@@ -198,6 +198,15 @@ TEST_F(MatchShards, ImportRefusesIncompleteMixedOrForeignShards) {
   fs::copy_file(shards + "/shard-1.bin", products + "/shard-1.bin");
   fs::copy_file(bf16 + "/shard-2.bin", products + "/shard-2.bin");
   expect_refused(products, "differ in their match options");
+  // Each product reads back as written (int8 among them), so such a mix is always seen.
+  const std::string int8 = shard(db_, 3, "int8", fb::MatchOptions::Product::kInt8);
+  EXPECT_EQ(fb::read_match_shard(int8 + "/shard-0.bin").options.product,
+            fb::MatchOptions::Product::kInt8);
+  EXPECT_EQ(fb::read_match_shard(bf16 + "/shard-0.bin").options.product,
+            fb::MatchOptions::Product::kBFloat16);
+  fs::remove(products + "/shard-2.bin");
+  fs::copy_file(int8 + "/shard-2.bin", products + "/shard-2.bin");
+  expect_refused(products, "differ in their match options");
 
   // Another database: the same images with one renamed.
   const std::string other = dir_ + "/other.db";

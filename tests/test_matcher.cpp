@@ -510,29 +510,51 @@ TEST(MatchFloat, ScaledIntegerRowsAreMatchedAsTheScaledVectors) {
             std::string::npos);
 }
 
-TEST(MatchFloat, Bf16ProductsKeepNearlyEveryExactMatch) {
+// How many of `exact`'s matches `fast` also has (both ordered by the first index).
+std::size_t shared_matches(const fb::MatchList& exact, const fb::MatchList& fast) {
+  std::size_t same = 0;
+  std::size_t k = 0;
+  for (const auto& match : exact) {
+    while (k < fast.size() && fast[k][0] < match[0]) ++k;
+    if (k < fast.size() && fast[k] == match) ++same;
+  }
+  return same;
+}
+
+// bf16 and int8 products, on unit rows and on scaled rows that are not unit (the int8 scale is
+// the largest magnitude of both sets): at least 99.5 % of the exact matches, hardly more.
+TEST(MatchFloat, ReducedProductsKeepNearlyEveryExactMatch) {
+  using Product = fb::MatchOptions::Product;
   std::mt19937 rng(9);
   const fb::RowMatrixXf a = random_unit_rows(1500, 128, rng);
   const fb::RowMatrixXf b = noisy_float_set(a, 1200, 300, rng);
-  for (const fb::MatchOptions& base :
-       {options(std::nullopt, std::nullopt, true), options(0.8, std::nullopt, true)}) {
-    SCOPED_TRACE(describe(base));
-    fb::MatchOptions bf16 = base;
-    bf16.product = fb::MatchOptions::Product::kBFloat16;
-    const fb::MatchList exact = fb::match_float(a, b, base);
-    const fb::MatchList fast = fb::match_float(a, b, bf16);
-    std::size_t same = 0;
-    std::size_t k = 0;
-    for (const auto& match : exact) {
-      while (k < fast.size() && fast[k][0] < match[0]) ++k;
-      if (k < fast.size() && fast[k] == match) ++same;
+  std::uniform_real_distribution<float> spread(0.5F, 3.0F);
+  Eigen::VectorXf sa(a.rows());
+  Eigen::VectorXf sb(b.rows());
+  for (float& v : sa) v = spread(rng);
+  for (float& v : sb) v = spread(rng);
+  for (const Product product : {Product::kBFloat16, Product::kInt8}) {
+    for (const fb::MatchOptions& base :
+         {options(std::nullopt, std::nullopt, true), options(0.8, std::nullopt, true)}) {
+      SCOPED_TRACE(describe(base) + (product == Product::kInt8 ? ", int8" : ", bf16"));
+      fb::MatchOptions reduced = base;
+      reduced.product = product;
+      for (const bool scaled : {false, true}) {
+        SCOPED_TRACE(scaled ? "scaled rows" : "unit rows");
+        const auto run = [&](const fb::MatchOptions& o) {
+          return scaled ? fb::match_float(a, sa, b, sb, o) : fb::match_float(a, b, o);
+        };
+        const fb::MatchList exact = run(base);
+        const fb::MatchList fast = run(reduced);
+        EXPECT_GT(exact.size(), scaled ? 100U : 400U);
+        EXPECT_GE(static_cast<double>(shared_matches(exact, fast)),
+                  0.995 * static_cast<double>(exact.size()));
+        EXPECT_LE(fast.size(), exact.size() + exact.size() / 200 + 1);
+      }
+      // Without BF16 or VNNI in the CPU (or under another ISA) it is the exact path itself.
+      const ScopedIsa scoped("generic");
+      EXPECT_EQ(fb::match_float(a, b, reduced), fb::match_float(a, b, base));
     }
-    EXPECT_GT(exact.size(), 400U);
-    EXPECT_GE(static_cast<double>(same), 0.995 * static_cast<double>(exact.size()));
-    EXPECT_LE(fast.size(), exact.size() + exact.size() / 200 + 1);
-    // Without BF16 in the CPU (or under another ISA) it is the exact path itself.
-    const ScopedIsa scoped("generic");
-    EXPECT_EQ(fb::match_float(a, b, bf16), fb::match_float(a, b, base));
   }
 }
 
@@ -577,6 +599,47 @@ TEST(MatchBinary, Avx512KernelGivesTheSameListsAsTheGenericOne) {
   ASSERT_EQ(generic.size(), avx512.size());
   for (std::size_t k = 0; k < generic.size(); ++k) {
     EXPECT_EQ(generic[k], avx512[k]) << "case " << k;
+  }
+}
+
+// The AVX-512 kernel keeps rows in 16 bits, in ranges of 65536: a first set past that, whose
+// columns' nearest rows lie in either range (copies of second rows on both sides of 65536, and
+// exact ties between them, which the earlier row must win).
+TEST(MatchBinary, FirstSetsPastTheKernelsRowRangeGiveTheReferenceLists) {
+  if (!has_vpopcntdq()) GTEST_SKIP() << "this CPU has no AVX-512 VPOPCNTDQ";
+  std::mt19937 rng(7);
+  const Eigen::Index n = 70000;
+  const Eigen::Index m = 24;
+  const fb::RowMatrixXu8 b = random_bytes(m, 32, rng);
+  fb::RowMatrixXu8 a = random_bytes(n, 32, rng);
+  for (Eigen::Index j = 0; j < m; ++j) {
+    if (j % 3 != 1) a.row(65536 + 100 * j) = b.row(j);  // only in the second range
+    if (j % 3 != 0) a.row(40000 + 100 * j) = b.row(j);  // in the first (ties when both)
+  }
+  const Distance d = [&](Eigen::Index i, Eigen::Index j) { return hamming_distance(a, i, b, j); };
+  std::vector<Eigen::Index> rows;
+  for (Eigen::Index j = 0; j < m; ++j) {
+    rows.push_back(65536 + 100 * j);
+    rows.push_back(40000 + 100 * j);
+  }
+  for (const fb::MatchOptions& o : option_grid(0.8, 40.0)) {
+    SCOPED_TRACE(describe(o));
+    fb::MatchList avx512;
+    fb::MatchList generic;
+    {
+      const ScopedIsa scoped("avx512");
+      avx512 = fb::match_binary(a, b, o);
+    }
+    {
+      const ScopedIsa scoped("generic");
+      generic = fb::match_binary(a, b, o);
+    }
+    EXPECT_EQ(avx512, generic);
+    const std::size_t matched = expect_reference(avx512, n, m, rows, d, o, 0.0);
+    // Every copy matches its column; cross-checked, only the earlier copy of each.
+    if (o.max_distance && !o.max_ratio) {
+      EXPECT_EQ(matched, static_cast<std::size_t>(o.cross_check ? m : 2 * m - 2 * (m / 3)));
+    }
   }
 }
 

@@ -131,9 +131,10 @@ void add_match_command(CLI::App& app) {
   auto product = std::make_shared<std::string>("exact");
   cmd->add_option("--float_product", *product,
                   "Float descriptors: exact, or bf16 products (about twice the rate on CPUs with "
-                  "AVX512-BF16; candidates re-measured exactly, nearly all matches the same)")
+                  "AVX512-BF16), or int8 ones (about 2.5 times, AVX512-VNNI); candidates "
+                  "re-measured exactly, nearly all matches the same")
       ->capture_default_str()
-      ->check(CLI::IsMember({"exact", "bf16"}));
+      ->check(CLI::IsMember({"exact", "bf16", "int8"}));
   cmd->add_option("--raw_feature", o->raw_feature, "For raw SIFT databases: sift or rootsift")
       ->capture_default_str()
       ->check(CLI::IsMember({"sift", "rootsift"}));
@@ -148,8 +149,9 @@ void add_match_command(CLI::App& app) {
     }
     if (cmd->count("--max_ratio") > 0) o->max_ratio = *ratio;
     if (cmd->count("--max_distance") > 0) o->max_distance = *distance;
-    o->float_product = *product == "bf16" ? fb::MatchOptions::Product::kBFloat16
-                                          : fb::MatchOptions::Product::kExact;
+    o->float_product = *product == "bf16"   ? fb::MatchOptions::Product::kBFloat16
+                       : *product == "int8" ? fb::MatchOptions::Product::kInt8
+                                            : fb::MatchOptions::Product::kExact;
     o->progress = progress_printer("match", "pairs");
     if (cmd->count("--num_shards") > 0) {
       if (cmd->count("--verify") > 0 && *verify) {

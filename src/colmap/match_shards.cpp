@@ -1,6 +1,7 @@
 #include "featurebooster/colmap/match_shards.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -14,6 +15,14 @@ namespace {
 
 constexpr char kMagic[8] = {'F', 'B', 'S', 'H', 'A', 'R', 'D', '\0'};
 constexpr std::uint32_t kVersion = 2;
+// The float product as stored: its position here (0 exact, 1 bf16, 2 int8).
+constexpr std::array<MatchOptions::Product, 3> kProducts = {
+    MatchOptions::Product::kExact, MatchOptions::Product::kBFloat16, MatchOptions::Product::kInt8};
+
+std::size_t product_code(MatchOptions::Product p) {
+  return static_cast<std::size_t>(std::find(kProducts.begin(), kProducts.end(), p) -
+                                  kProducts.begin());
+}
 
 class Fnv1a {
  public:
@@ -206,7 +215,7 @@ void write_match_shard(const std::string& path, const MatchShardFile& s) {
     write_optional(w, s.options.max_ratio);
     write_optional(w, s.options.max_distance);
     w.u8(s.options.cross_check ? 1 : 0);
-    w.u8(s.options.product == MatchOptions::Product::kBFloat16 ? 1 : 0);
+    w.u8(static_cast<std::uint8_t>(product_code(s.options.product)));
     w.text(s.raw_feature);
     w.text(s.state.kind);
     w.text(s.state.model);
@@ -246,9 +255,8 @@ MatchShardFile read_match_shard(const std::string& path) {
   s.options.max_distance = read_optional(r, "options");
   s.options.cross_check = r.u8("options") != 0;
   const std::uint8_t product = r.u8("options");
-  if (product > 1) r.fail("float product " + std::to_string(product));
-  s.options.product =
-      product == 1 ? MatchOptions::Product::kBFloat16 : MatchOptions::Product::kExact;
+  if (product >= kProducts.size()) r.fail("float product " + std::to_string(product));
+  s.options.product = kProducts.at(product);
   s.raw_feature = r.text("options");
   s.state.kind = r.text("options");
   s.state.model = r.text("options");

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <utility>
@@ -85,13 +86,24 @@ struct FloatRows {
 double exact_distance(const FloatRows& a, Eigen::Index i, const FloatRows& b, Eigen::Index j) {
   const double sa = a.scale_of(i);
   const double sb = b.scale_of(j);
-  double sum = 0.0;
-  for (Eigen::Index k = 0; k < a.values.cols(); ++k) {
-    const double d =
-        sa * static_cast<double>(a.values(i, k)) - sb * static_cast<double>(b.values(j, k));
-    sum += d * d;
+  const float* x = a.values.row(i).data();
+  const float* y = b.values.row(j).data();
+  const auto width = static_cast<std::size_t>(a.values.cols());
+  // Four partial sums in a fixed order: the compiler vectorises them (one sum would be a
+  // dependency chain), and every call still rounds the same way.
+  std::array<double, 4> sum{};
+  std::size_t k = 0;
+  for (; k + 4 <= width; k += 4) {
+    for (std::size_t l = 0; l < 4; ++l) {
+      const double d = sa * static_cast<double>(x[k + l]) - sb * static_cast<double>(y[k + l]);
+      sum[l] += d * d;
+    }
   }
-  return std::sqrt(sum);
+  for (; k < width; ++k) {
+    const double d = sa * static_cast<double>(x[k]) - sb * static_cast<double>(y[k]);
+    sum[0] += d * d;
+  }
+  return std::sqrt((sum[0] + sum[1]) + (sum[2] + sum[3]));
 }
 
 void check_scale(const RowMatrixXf& rows, const Eigen::VectorXf& scale, const char* which) {
@@ -112,13 +124,8 @@ constexpr int kChunkCols = 512;
 // bf16 holds every integer of magnitude <= 256 exactly, and float32 sums of their products
 // stay exact below 2^24, so such sets get the exact float32 products at the bf16 rate; sets of
 // bytes (integers in [0, 255], as SIFT) at the int8 rate where AVX512-VNNI has them.
-bool lossless_in_bf16(const RowMatrixXf& m) {
-  return std::all_of(m.data(), m.data() + m.size(),
-                     [](float v) { return std::fabs(v) <= 256.0F && std::nearbyint(v) == v; });
-}
-bool all_bytes(const RowMatrixXf& m) {
-  return std::all_of(m.data(), m.data() + m.size(),
-                     [](float v) { return v >= 0.0F && v <= 255.0F && std::nearbyint(v) == v; });
+fast::IntegerKind integer_kind(const RowMatrixXf& m) {
+  return fast::integer_kind(m.data(), static_cast<std::size_t>(m.size()));
 }
 
 // The product kernel for one match: exact bytes, or the fast engine's float32 / bf16 linear.
@@ -162,15 +169,54 @@ Eigen::VectorXf squared_norms(const FloatRows& rows) {
   return norms;
 }
 
-MatchList match_float_rows(const FloatRows& a, const FloatRows& b, const MatchOptions& options) {
-  const RowMatrixXf& first = a.values;
-  const RowMatrixXf& second = b.values;
-  const Eigen::VectorXf first_norms = squared_norms(a);
-  const Eigen::VectorXf second_norms = squared_norms(b);
-  // Also catches values so large that the squared norms overflow the float products.
-  if (!first_norms.allFinite() || !second_norms.allFinite()) {
-    throw Error("match_float: descriptors must be finite (NaN, infinite or overflowing values)");
-  }
+// Both sets as bytes q + 128 with q = round(s v) in [-127, 127], one scale s for both sets and
+// every row, so that (q_a + 128) / s - (q_b + 128) / s = (q_a - q_b) / s: the distances of
+// the quantised rows, whose products linear_bytes() gives exactly at the int8 rate.
+struct ShiftedBytes {
+  RowMatrixXf first;
+  RowMatrixXf second;
+  Eigen::VectorXf first_scale;
+  Eigen::VectorXf second_scale;
+};
+
+std::optional<ShiftedBytes> shifted_bytes(const FloatRows& a, const FloatRows& b) {
+  const auto largest = [](const FloatRows& r) {
+    float m = 0.0F;
+    for (Eigen::Index i = 0; i < r.values.rows(); ++i) {
+      m = std::max(m, r.values.row(i).cwiseAbs().maxCoeff() * static_cast<float>(r.scale_of(i)));
+    }
+    return m;
+  };
+  if (a.values.cols() == 0 || a.values.cols() > 256) return std::nullopt;
+  const float max_abs = std::max(largest(a), largest(b));
+  if (!(max_abs > 0.0F)) return std::nullopt;  // all zeros: the exact path is as fast
+  const float scale = 127.0F / max_abs;
+  const auto shift = [scale](const FloatRows& r) {
+    // Adding and taking away 1.5 * 2^23 rounds to an integer without a libm call per value.
+    constexpr float kRound = 12582912.0F;
+    RowMatrixXf out(r.values.rows(), r.values.cols());
+    for (Eigen::Index i = 0; i < r.values.rows(); ++i) {
+      const float row_scale = scale * static_cast<float>(r.scale_of(i));
+      for (Eigen::Index k = 0; k < r.values.cols(); ++k) {
+        const float v = std::clamp(r.values(i, k) * row_scale, -127.0F, 127.0F);
+        out(i, k) = ((v + kRound) - kRound) + 128.0F;
+      }
+    }
+    return out;
+  };
+  ShiftedBytes q{shift(a), shift(b), Eigen::VectorXf::Constant(a.values.rows(), 1.0F / scale),
+                 Eigen::VectorXf::Constant(b.values.rows(), 1.0F / scale)};
+  return q;
+}
+
+// Candidates from the products of `scan_a` and `scan_b`, re-measured on `a` and `b` (the same
+// sets, or what they were quantised from when `quantised`).
+MatchList scan_and_measure(const FloatRows& scan_a, const FloatRows& scan_b, const FloatRows& a,
+                           const FloatRows& b, bool quantised, const MatchOptions& options) {
+  const RowMatrixXf& first = scan_a.values;
+  const RowMatrixXf& second = scan_b.values;
+  const Eigen::VectorXf first_norms = squared_norms(scan_a);
+  const Eigen::VectorXf second_norms = squared_norms(scan_b);
 
   const auto n = static_cast<int>(first.rows());
   const auto m = static_cast<int>(second.rows());
@@ -178,16 +224,21 @@ MatchList match_float_rows(const FloatRows& a, const FloatRows& b, const MatchOp
   const fast::Isa isa = fast::detect_isa();
   const bool bf16 =
       isa == fast::Isa::kAvx512 && fast::precision_supported(isa, fast::Precision::kBFloat16);
-  const bool lossless = bf16 && lossless_in_bf16(first) && lossless_in_bf16(second);
-  const bool approximate = bf16 && !lossless && options.product == MatchOptions::Product::kBFloat16;
+  const fast::IntegerKind first_kind = integer_kind(first);
+  const fast::IntegerKind second_kind =
+      first_kind.exact_in_bf16 ? integer_kind(second) : fast::IntegerKind{false, false};
+  const bool lossless = bf16 && first_kind.exact_in_bf16 && second_kind.exact_in_bf16;
+  const bool bf16_products =
+      bf16 && !lossless && options.product == MatchOptions::Product::kBFloat16;
+  const bool approximate = bf16_products || quantised;
   const fast::Precision precision =
-      lossless || approximate ? fast::Precision::kBFloat16 : fast::Precision::kFloat32;
+      lossless || bf16_products ? fast::Precision::kBFloat16 : fast::Precision::kFloat32;
 
   // The second set packed once per chunk as a "layer" for the engine's SIMD product kernels.
   Products products_of;
   products_of.isa = isa;
   products_of.bytes =
-      fast::bytes_supported(isa) && width <= 256 && all_bytes(first) && all_bytes(second);
+      fast::bytes_supported(isa) && width <= 256 && first_kind.bytes && second_kind.bytes;
   if (width > 0) {
     for (int c0 = 0; c0 < m; c0 += kChunkCols) {
       const int rows = std::min(kChunkCols, m - c0);
@@ -202,9 +253,9 @@ MatchList match_float_rows(const FloatRows& a, const FloatRows& b, const MatchOp
                                   std::numeric_limits<float>::infinity());
   std::copy(second_norms.data(), second_norms.data() + m, column_norms.begin());
   std::vector<float> column_scales;
-  if (b.scale != nullptr) {
+  if (scan_b.scale != nullptr) {
     column_scales.assign(static_cast<std::size_t>(padded), 0.0F);
-    std::copy(b.scale->data(), b.scale->data() + m, column_scales.begin());
+    std::copy(scan_b.scale->data(), scan_b.scale->data() + m, column_scales.begin());
   }
   std::vector<fast::LaneTop2> row_top(static_cast<std::size_t>(n), fast::make_lane_top2());
   const std::size_t column_count = options.cross_check ? static_cast<std::size_t>(padded) : 0;
@@ -229,8 +280,8 @@ MatchList match_float_rows(const FloatRows& a, const FloatRows& b, const MatchOp
       tile.cols = round_up_16(std::min(kChunkCols, m - c0));
       tile.row_norms = first_norms.data() + r0;
       tile.col_norms = column_norms.data() + c0;
-      if (a.scale != nullptr) {
-        tile.row_scales = a.scale->data() + r0;
+      if (scan_a.scale != nullptr) {
+        tile.row_scales = scan_a.scale->data() + r0;
         tile.col_scales = column_scales.data() + c0;
       }
       tile.first_row = static_cast<std::uint32_t>(r0);
@@ -244,7 +295,7 @@ MatchList match_float_rows(const FloatRows& a, const FloatRows& b, const MatchOp
     }
   }
 
-  // bf16 rounding may reorder close candidates: more of them are re-measured.
+  // bf16 or int8 rounding may reorder close candidates: more of them are re-measured.
   const int row_candidates = approximate ? 4 : 2;
   std::vector<Nearest> nearest(static_cast<std::size_t>(n));
   for (int i = 0; i < n; ++i) {
@@ -259,6 +310,23 @@ MatchList match_float_rows(const FloatRows& a, const FloatRows& b, const MatchOp
     column_nearest[j] = nearest_of(b, static_cast<Eigen::Index>(j), a, candidates.data(), 2).index;
   }
   return select_matches(nearest, m >= 2, column_nearest, options);
+}
+
+MatchList match_float_rows(const FloatRows& a, const FloatRows& b, const MatchOptions& options) {
+  // Also catches values so large that the squared norms overflow the float products.
+  if (!squared_norms(a).allFinite() || !squared_norms(b).allFinite()) {
+    throw Error("match_float: descriptors must be finite (NaN, infinite or overflowing values)");
+  }
+  const fast::Isa isa = fast::detect_isa();
+  // Sets of bytes already get exact byte products.
+  if (options.product == MatchOptions::Product::kInt8 && fast::bytes_supported(isa) &&
+      !(integer_kind(a.values).bytes && integer_kind(b.values).bytes)) {
+    if (const std::optional<ShiftedBytes> q = shifted_bytes(a, b)) {
+      return scan_and_measure({q->first, &q->first_scale}, {q->second, &q->second_scale}, a, b,
+                              true, options);
+    }
+  }
+  return scan_and_measure(a, b, a, b, false, options);
 }
 
 }  // namespace

@@ -9,8 +9,8 @@
 #   - the chain's mapper registers as many images as one `colmap mapper` on that database;
 #   - on examples/scene, the sharded extraction + merge equals one extraction: same image ids,
 #     cameras, keypoints and descriptors.
-# Cases: examples/scene (5 images, 2 shards, SIFT+Boost-B) and 20 photos of castle-P30 from
-# ../shared, downscaled into the temporary folder (3 shards, SIFT+Boost-F).
+# Cases: examples/scene (5 images, 2 shards, SIFT+Boost-B, exhaustive) and 20 photos of castle-P30
+# from ../shared, downscaled into the temporary folder (3 shards, SIFT+Boost-F, 70 listed pairs).
 # Usage: run_slurm_chain_test.sh COLMAP_BOOST [SHARED_DIR]. Exit 77 (skipped): not root, or no
 # Slurm, munge or COLMAP. The daemons are stopped and the folder removed on any exit.
 set -euo pipefail
@@ -206,12 +206,16 @@ varied = total = 0
 for t in names(a):
     ra, rb = (db.execute(f'SELECT * FROM "{t}" ORDER BY 1').fetchall() for db in (a, b))
     if extraction and t == "descriptors" and len(ra) == len(rb):
+        # By name: COLMAP 4 adds a type column before rows.
+        columns = [c[1] for c in a.execute('PRAGMA table_info("descriptors")')]
+        rows, cols, data = (columns.index(c) for c in ("rows", "cols", "data"))
         for x, y in zip(ra, rb):
-            if x[:3] != y[:3] or x[4:] != y[4:]:
+            if [v for k, v in enumerate(x) if k != data] != [v for k, v in enumerate(y) if k != data]:
                 sys.exit(f"descriptors of image {x[0]} differ in shape or type")
-            w = x[2]
-            total += x[1]
-            varied += sum(x[3][r * w:(r + 1) * w] != y[3][r * w:(r + 1) * w] for r in range(x[1]))
+            w = x[cols]
+            total += x[rows]
+            varied += sum(x[data][r * w:(r + 1) * w] != y[data][r * w:(r + 1) * w]
+                          for r in range(x[rows]))
         if varied * 1000 > total:
             sys.exit(f"{varied} of {total} descriptors differ")
         continue
@@ -229,30 +233,38 @@ print(f"  equal, every table ({', '.join(names(a))}): {k[0]} images, {k[1]} keyp
 EOF
 }
 
-# reference WS MODEL IMAGES: one machine from the chain's merged database: boost, match + verify
-# on one thread, mapper. Writes WS/../reference.db and WS/../reference-sparse.
+# reference WS MODEL IMAGES [PAIRS]: one machine from the chain's merged database: boost, match
+# (exhaustive, or the pairs file) + verify on one thread, mapper. Writes WS/../reference.db and
+# WS/../reference-sparse.
 reference() {
-  local ws=$1 ref=$1/../reference.db
+  local ws=$1 ref=$1/../reference.db pairs=()
+  [ -z "${4:-}" ] || pairs=(--match_type pairs --match_list_path "$4")
   "$boost" boost --database_path "$ws/merged.db" --output_database_path "$ref" --model "$2" \
     --num_threads 1 > "$ws/../reference.log" 2>&1
   "$boost" match --database_path "$ref" --num_threads 1 --verify 1 --colmap_path "$colmap" \
-    >> "$ws/../reference.log" 2>&1
+    "${pairs[@]}" >> "$ws/../reference.log" 2>&1
   mkdir -p "$ws/../reference-sparse"
   "$colmap" mapper --database_path "$ref" --image_path "$3" \
     --output_path "$ws/../reference-sparse" --Mapper.num_threads 1 --Mapper.min_model_size 3 \
     >> "$ws/../reference.log" 2>&1
 }
 
-# run_case NAME IMAGES SHARDS MODEL [EXTRACTOR_ARGS]
+# run_case NAME IMAGES SHARDS MODEL [EXTRACTOR_ARGS [PAIRS_FILE]]: exhaustive matching, or the
+# pairs of PAIRS_FILE (--match_type pairs).
 run_case() {
-  local name=$1 images=$2 shards=$3 model=$4 extractor_args=${5:-} t0=$SECONDS
+  local name=$1 images=$2 shards=$3 model=$4 extractor_args=${5:-} pairs=${6:-} t0=$SECONDS
   ws=$tmp/$name/workspace
-  echo "== $name: $(find "$images" -type f | wc -l) images, $shards shards, $model"
+  local pair_args=() matching=exhaustive
+  if [ -n "$pairs" ]; then
+    pair_args=(--match_type pairs --match_list_path "$pairs")
+    matching="$(wc -l < "$pairs") listed pairs"
+  fi
+  echo "== $name: $(find "$images" -type f | wc -l) images, $shards shards, $model, $matching"
   local out
   out=$("$source_dir/scripts/slurm/submit.sh" --image_path "$images" --workspace "$ws" \
     --num_shards "$shards" --model "$model" --partition fbtest --colmap_path "$colmap" \
     --colmap_boost_path "$boost" --cpus_per_task 1 --verify_threads 1 \
-    --feature_extractor_args "$extractor_args")
+    --feature_extractor_args "$extractor_args" "${pair_args[@]}")
   declare -A job
   local step id
   while read -r step id; do job[$step]=$id; done <<< "$out"
@@ -263,7 +275,7 @@ run_case() {
   # One machine's run starts from the merged database, beside the chain's later steps.
   wait_jobs "${job[extract]}" "${job[merge]}"
   setsid --wait bash -c "set -euo pipefail; $(declare -f reference); reference \"\$@\"" reference \
-    "$ws" "$model" "$images" &
+    "$ws" "$model" "$images" "$pairs" &
   ref_pid=$!
   wait_jobs "${job[extract]}" "${job[merge]}" "${job[boost]}" "${job[match]}" "${job[import]}" \
     "${job[mapper]}"
@@ -310,6 +322,17 @@ for name in sorted(os.listdir(src))[:20]:
     im = cv2.imread(os.path.join(src, name))
     cv2.imwrite(os.path.join(dst, name), cv2.resize(im, (768, 512), interpolation=cv2.INTER_AREA))
 EOF
-  run_case castle "$tmp/castle/images" 3 SIFT+Boost-F "--SiftExtraction.max_num_features 1500"
+  # Retrieval-limited matching, as at scale: each photo with the next four (70 pairs).
+  pairs=$tmp/castle/pairs.txt
+  "$python" - "$tmp/castle/images" "$pairs" << 'EOF'
+import os, sys
+names = sorted(os.listdir(sys.argv[1]))
+with open(sys.argv[2], "w") as f:
+    for i, a in enumerate(names):
+        for b in names[i + 1:i + 5]:
+            f.write(f"{a} {b}\n")
+EOF
+  run_case castle "$tmp/castle/images" 3 SIFT+Boost-F "--SiftExtraction.max_num_features 1500" \
+    "$pairs"
 fi
 echo "PASSED in $((SECONDS - start)) s"

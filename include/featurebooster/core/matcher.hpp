@@ -25,8 +25,11 @@ struct MatchOptions {
   // an integer of magnitude <= 256, as SIFT bytes are, on a CPU with AVX512-BF16). kBFloat16:
   // bf16 products on such a CPU for any values, twice the rate; the four nearest candidates
   // per row and two per column are re-measured exactly, so nearly all matches are the exact
-  // ones (benchmarks/match_throughput.py measures how many).
-  enum class Product { kExact, kBFloat16 };
+  // ones (benchmarks/match_throughput.py measures how many). kInt8: on a CPU with AVX512-VNNI,
+  // both sets rounded to int8 with one scale (127 / their largest magnitude) and multiplied as
+  // bytes, four times the float32 rate, candidates re-measured as for kBFloat16; elsewhere as
+  // kExact.
+  enum class Product { kExact, kBFloat16, kInt8 };
   Product product = Product::kExact;
 };
 

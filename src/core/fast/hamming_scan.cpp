@@ -104,8 +104,17 @@ std::vector<LaneBlock> transpose_blocks(const std::uint64_t* rows, std::size_t c
   return blocks;
 }
 
-// Same results as scan_binary_words. Each lane keeps the top two of the columns j = lane mod 16
-// (strict comparisons: earliest j among ties); the lanes are merged once per query row.
+// Same results as scan_binary_words. A distance and its block number (or row) share one 32-bit
+// key, distance high, so that min and max alone keep the top two: the smaller key is the
+// smaller distance, then the earlier column (or row), as the strict comparisons above. Each
+// lane keeps the top two of the columns j = lane mod 16; the lanes are merged once per row.
+constexpr std::size_t kKeyShift = 16;
+constexpr std::size_t kKeyRange = std::size_t{1} << kKeyShift;  // blocks, or rows per range
+constexpr std::uint32_t kNoKey = std::numeric_limits<std::uint32_t>::max();
+// GCC 12's unmasked forms start from _mm512_undefined_*(), which trips -Wmaybe-uninitialized
+// (GCC PR 105593); the zero-masked forms with every lane on are the same instructions.
+constexpr __mmask16 kAll = 0xFFFF;
+
 template <std::size_t kWords>
 __attribute__((target("avx512f,avx512bw,avx512vl,avx512vpopcntdq"))) void scan_binary_vpopcnt(
     const BinaryScan& s) {
@@ -115,80 +124,90 @@ __attribute__((target("avx512f,avx512bw,avx512vl,avx512vpopcntdq"))) void scan_b
   const std::size_t tail = s.second_rows % kLanes;
   const auto last_valid = static_cast<__mmask16>(tail == 0 ? 0xFFFFU : (1U << tail) - 1);
   const bool cross = !s.column_nearest->empty();
-  std::uint32_t* column_distance = s.column_distance->data();
-  std::uint32_t* column_nearest = s.column_nearest->data();
+  // Per column, the key of its nearest row within the current range of kKeyRange rows.
+  LaneBlock no_keys;
+  no_keys.lane.fill(kNoKey);
+  std::vector<LaneBlock> column_key(cross ? block_count : 0, no_keys);
   const __m512i none = _mm512_set1_epi32(-1);
-  const __m512i step = _mm512_set1_epi32(static_cast<int>(kLanes));
-  const __m512i first_index =
-      _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-  for (std::size_t i = 0; i < s.first_rows; ++i) {
-    const std::uint64_t* a = s.first + i * kWords;
-    __m512i query[kHalfWords];
-    for (std::size_t k = 0; k < kWords; ++k) {
-      query[2 * k] = _mm512_set1_epi32(static_cast<int>(static_cast<std::uint32_t>(a[k])));
-      query[2 * k + 1] =
-          _mm512_set1_epi32(static_cast<int>(static_cast<std::uint32_t>(a[k] >> 32)));
-    }
-    const __m512i row = _mm512_set1_epi32(static_cast<int>(i));
-    __m512i best = none;
-    __m512i second = none;
-    __m512i best_index = none;
-    __m512i index = first_index;
-    for (std::size_t b = 0; b < block_count; ++b) {
-      const LaneBlock* block = &blocks[b * kHalfWords];
-      __m512i d = _mm512_setzero_si512();
-      for (std::size_t k = 0; k < kHalfWords; ++k) {
-        const __m512i x = _mm512_xor_si512(query[k], _mm512_load_si512(block[k].lane.data()));
-        d = _mm512_add_epi32(d, _mm512_popcnt_epi32(x));
+  const __m512i one = _mm512_set1_epi32(1);
+  for (std::size_t range = 0; range < s.first_rows; range += kKeyRange) {
+    const std::size_t range_end = std::min(s.first_rows, range + kKeyRange);
+    for (std::size_t i = range; i < range_end; ++i) {
+      const std::uint64_t* a = s.first + i * kWords;
+      __m512i query[kHalfWords];
+      for (std::size_t k = 0; k < kWords; ++k) {
+        query[2 * k] = _mm512_set1_epi32(static_cast<int>(static_cast<std::uint32_t>(a[k])));
+        query[2 * k + 1] =
+            _mm512_set1_epi32(static_cast<int>(static_cast<std::uint32_t>(a[k] >> 32)));
       }
-      // Padding lanes get the largest distance, which no strict comparison below accepts.
-      const __mmask16 valid = b + 1 == block_count ? last_valid : static_cast<__mmask16>(0xFFFF);
-      d = _mm512_mask_mov_epi32(none, valid, d);
-      const __mmask16 below_second = _mm512_cmplt_epu32_mask(d, second);
-      const __mmask16 below_best = _mm512_cmplt_epu32_mask(d, best);
-      second = _mm512_mask_mov_epi32(second, below_second, d);
-      second = _mm512_mask_mov_epi32(second, below_best, best);
-      best = _mm512_mask_mov_epi32(best, below_best, d);
-      best_index = _mm512_mask_mov_epi32(best_index, below_best, index);
-      index = _mm512_add_epi32(index, step);
-      if (cross) {
-        // Rows run in increasing i, so column ties keep the smallest i.
-        const std::size_t j = b * kLanes;
-        const __m512i current = _mm512_maskz_loadu_epi32(valid, column_distance + j);
-        const __mmask16 closer = _mm512_cmplt_epu32_mask(d, current);
-        _mm512_mask_storeu_epi32(column_distance + j, closer, d);
-        _mm512_mask_storeu_epi32(column_nearest + j, closer, row);
+      const __m512i row = _mm512_set1_epi32(static_cast<int>(i - range));
+      __m512i best = none;
+      __m512i second = none;
+      __m512i block_number = _mm512_setzero_si512();
+      for (std::size_t b = 0; b < block_count; ++b) {
+        const LaneBlock* block = &blocks[b * kHalfWords];
+        __m512i d = _mm512_popcnt_epi32(
+            _mm512_xor_si512(query[0], _mm512_load_si512(block[0].lane.data())));
+        for (std::size_t k = 1; k < kHalfWords; ++k) {
+          const __m512i x = _mm512_xor_si512(query[k], _mm512_load_si512(block[k].lane.data()));
+          d = _mm512_add_epi32(d, _mm512_popcnt_epi32(x));
+        }
+        // Padding lanes get the largest key, which no minimum below takes.
+        const __mmask16 valid = b + 1 == block_count ? last_valid : kAll;
+        const __m512i shifted = _mm512_maskz_slli_epi32(kAll, d, kKeyShift);
+        const __m512i key = _mm512_mask_or_epi32(none, valid, shifted, block_number);
+        second = _mm512_maskz_min_epu32(kAll, second, _mm512_maskz_max_epu32(kAll, best, key));
+        best = _mm512_maskz_min_epu32(kAll, best, key);
+        block_number = _mm512_add_epi32(block_number, one);
+        if (cross) {
+          // Rows run in increasing i, so column ties keep the smallest i.
+          std::uint32_t* current = column_key[b].lane.data();
+          const __m512i candidate = _mm512_or_si512(shifted, row);
+          _mm512_store_si512(current,
+                             _mm512_maskz_min_epu32(kAll, _mm512_load_si512(current), candidate));
+        }
       }
-    }
-    alignas(64) std::array<std::uint32_t, kLanes> lane_best;
-    alignas(64) std::array<std::uint32_t, kLanes> lane_second;
-    alignas(64) std::array<std::uint32_t, kLanes> lane_index;
-    _mm512_store_si512(lane_best.data(), best);
-    _mm512_store_si512(lane_second.data(), second);
-    _mm512_store_si512(lane_index.data(), best_index);
-    // The winner has the smallest best, then the smallest index; the runner-up distance is the
-    // winner's second or another lane's best. (A scalar merge: GCC 12's vector reductions trip
-    // -Wuninitialized inside its own headers.)
-    std::size_t w = 0;
-    for (std::size_t l = 1; l < kLanes; ++l) {
-      if (lane_best[l] < lane_best[w] ||
-          (lane_best[l] == lane_best[w] && lane_index[l] < lane_index[w])) {
-        w = l;
+      alignas(64) std::array<std::uint32_t, kLanes> lane_best;
+      alignas(64) std::array<std::uint32_t, kLanes> lane_second;
+      _mm512_store_si512(lane_best.data(), best);
+      _mm512_store_si512(lane_second.data(), second);
+      // The winner has the smallest distance, then the smallest column (block, then lane); the
+      // runner-up distance is the winner's second or another lane's best. (A scalar merge: GCC
+      // 12's vector reductions trip -Wuninitialized inside its own headers.)
+      std::size_t w = 0;
+      for (std::size_t l = 1; l < kLanes; ++l) {
+        if (lane_best[l] < lane_best[w]) w = l;
       }
+      std::uint32_t runner_up = lane_second[w];
+      for (std::size_t l = 0; l < kLanes; ++l) {
+        if (l != w) runner_up = std::min(runner_up, lane_best[l]);
+      }
+      const std::uint32_t block_of_best = lane_best[w] & (kKeyRange - 1);
+      const std::uint32_t nearest =
+          lane_best[w] == kNoKey ? kNoRow : static_cast<std::uint32_t>(block_of_best * kLanes + w);
+      (*s.rows)[i] = {nearest, static_cast<double>(lane_best[w] >> kKeyShift),
+                      static_cast<double>(runner_up >> kKeyShift)};
     }
-    std::uint32_t runner_up = lane_second[w];
-    for (std::size_t l = 0; l < kLanes; ++l) {
-      if (l != w) runner_up = std::min(runner_up, lane_best[l]);
+    if (!cross) continue;
+    // Strictly closer rows of a later range replace the earlier ones; ties keep the earlier.
+    for (std::size_t j = 0; j < s.second_rows; ++j) {
+      std::uint32_t& key = column_key[j / kLanes].lane[j % kLanes];
+      if (key == kNoKey) continue;
+      const std::uint32_t distance = key >> kKeyShift;
+      if (distance < (*s.column_distance)[j]) {
+        (*s.column_distance)[j] = distance;
+        (*s.column_nearest)[j] = static_cast<std::uint32_t>(range + (key & (kKeyRange - 1)));
+      }
+      key = kNoKey;
     }
-    const std::uint32_t nearest = lane_index[w];
-    const std::uint32_t distance = lane_best[w];
-    (*s.rows)[i] = {nearest, static_cast<double>(distance), static_cast<double>(runner_up)};
   }
 }
 
 // Asked once per match_binary call, since FEATUREBOOSTER_ISA may change between calls.
-bool use_vpopcnt(std::size_t words) {
+bool use_vpopcnt(std::size_t words, std::size_t second_rows) {
   if (words != 4 && words != 8) return false;
+  // The keys hold block numbers in 16 bits.
+  if (second_rows > kKeyRange * kLanes) return false;
   return detect_isa() == Isa::kAvx512 && __builtin_cpu_supports("avx512vpopcntdq") != 0;
 }
 #endif
@@ -197,7 +216,7 @@ bool use_vpopcnt(std::size_t words) {
 
 void scan_binary(const BinaryScan& s) {
 #ifdef FB_MATCHER_POPCNT_DISPATCH
-  if (use_vpopcnt(s.words)) {
+  if (use_vpopcnt(s.words, s.second_rows)) {
     if (s.words == 4) {
       scan_binary_vpopcnt<4>(s);
     } else {

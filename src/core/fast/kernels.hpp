@@ -1,5 +1,6 @@
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -53,6 +54,15 @@ PackedLinear pack_linear(const float* weight, const float* bias, int out, int in
 // out = w with input k's weights multiplied by scale[k] (W diag(scale)), float32 only; out's
 // buffers are reused. A product of x diag(scale) becomes one of x alone.
 void scale_inputs(const PackedLinear& w, const float* scale, PackedLinear& out);
+
+// What integers `count` floats hold, in one branch-free pass (no libm rounding calls): every
+// value an integer in [0, 255] (bytes, as COLMAP's SIFT), or of magnitude <= 256 (so exact in
+// bf16). Bytes are always exact in bf16.
+struct IntegerKind {
+  bool bytes = true;
+  bool exact_in_bf16 = true;
+};
+IntegerKind integer_kind(const float* values, std::size_t count);
 
 // Rows of bytes held as floats (every value an integer in [0, 255], as COLMAP's SIFT): weight
 // (out x in) packed for linear_bytes() as int8 b - 128 in the int8 layout. Throws Error for a

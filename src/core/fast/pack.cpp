@@ -116,10 +116,39 @@ PackedLinear pack_linear(const float* weight, const float* bias, int out, int in
   return p;
 }
 
+IntegerKind integer_kind(const float* values, std::size_t count) {
+  // Chunks without branches inside, so that the compiler vectorises them; a float set stops
+  // after its first chunk. Adding and taking away 1.5 * 2^23 rounds |v| <= 256 to an integer
+  // in any rounding mode, so it tells integers apart (a conversion to int would need a branch
+  // for values out of its range).
+  constexpr std::size_t kChunk = 256;
+  constexpr float kRound = 12582912.0F;
+  IntegerKind kind;
+  for (std::size_t start = 0; start < count && kind.exact_in_bf16; start += kChunk) {
+    const std::size_t end = std::min(count, start + kChunk);
+    // Bitwise & of ints, not &&: short circuits would be branches.
+    int small_integers = 1;
+    int bytes = 1;
+    for (std::size_t k = start; k < end; ++k) {
+      const float v = values[k];
+      small_integers &=
+          static_cast<int>(std::fabs(v) <= 256.0F) & static_cast<int>((v + kRound) - kRound == v);
+      bytes &= static_cast<int>(v >= 0.0F) & static_cast<int>(v <= 255.0F);
+    }
+    kind.exact_in_bf16 = small_integers != 0;
+    kind.bytes = kind.bytes && bytes != 0;
+  }
+  kind.bytes = kind.bytes && kind.exact_in_bf16;
+  return kind;
+}
+
 PackedLinear pack_bytes(const float* weight, int out, int in) {
   if (weight == nullptr || out <= 0 || in <= 0 || in > 256) {
     throw Error("pack_bytes: need a weight of positive size with at most 256 inputs, got " +
                 std::to_string(out) + " x " + std::to_string(in));
+  }
+  if (!integer_kind(weight, static_cast<std::size_t>(out) * static_cast<std::size_t>(in)).bytes) {
+    throw Error("pack_bytes: every value must be an integer in [0, 255]");
   }
   PackedLinear p;
   p.in = in;
@@ -134,9 +163,6 @@ PackedLinear pack_bytes(const float* weight, int out, int in) {
   for (int o = 0; o < out; ++o) {
     for (int k = 0; k < in; ++k) {
       const float v = weight[index(o, in, k, 1)];
-      if (!(v >= 0.0F && v <= 255.0F) || std::nearbyint(v) != v) {
-        throw Error("pack_bytes: " + std::to_string(v) + " is not an integer in [0, 255]");
-      }
       p.i8[detail::panel_index(p.in_padded / 4, o, k / 4, 4) + k % 4] =
           static_cast<std::int8_t>(static_cast<int>(v) - 128);
     }
