@@ -52,7 +52,8 @@ py::dict match_database(const std::string& database_path, const std::string& mat
                         const std::optional<std::string>& match_list_path,
                         std::optional<double> max_ratio, std::optional<double> max_distance,
                         bool cross_check, const std::string& raw_feature, int num_threads,
-                        const std::optional<py::function>& progress) {
+                        const std::optional<py::function>& progress,
+                        const std::string& float_product) {
   MatchDatabaseOptions o;
   o.database_path = database_path;
   o.match_type = match_type;
@@ -61,6 +62,7 @@ py::dict match_database(const std::string& database_path, const std::string& mat
   o.max_distance = max_distance;
   o.cross_check = cross_check;
   o.raw_feature = raw_feature;
+  o.float_product = parse_float_product(float_product);
   o.num_threads = num_threads;
   o.progress = progress_from(progress);
   const MatchDatabaseSummary s = without_gil([&] { return featurebooster::match_database(o); });
@@ -68,6 +70,7 @@ py::dict match_database(const std::string& database_path, const std::string& mat
                   "num_featureless_pairs"_a = s.num_featureless_pairs,
                   "num_duplicate_pairs"_a = s.num_duplicate_pairs, "binary"_a = s.binary,
                   "max_ratio"_a = s.options.max_ratio, "max_distance"_a = s.options.max_distance,
+                  "float_product"_a = float_product_name(s.options.product),
                   "seconds"_a = s.seconds);
 }
 
@@ -86,12 +89,13 @@ void add_database(py::module_& m) {
   m.def("match_database", &match_database, "database_path"_a, "match_type"_a = "exhaustive",
         "match_list_path"_a = py::none(), "max_ratio"_a = py::none(), "max_distance"_a = py::none(),
         "cross_check"_a = true, "raw_feature"_a = "sift", "num_threads"_a = 0,
-        "progress"_a = py::none(),
+        "progress"_a = py::none(), "float_product"_a = "exact",
         "Match a database's pairs ('exhaustive', or 'pairs' with match_list_path lines "
         "'NAME1 NAME2') and write COLMAP's matches table in one transaction, as `colmap_boost "
         "match` does without its geometric verification (run COLMAP's afterwards). max_ratio / "
-        "max_distance: None for the registry's defaults of what the database holds. Returns a "
-        "summary dict.");
+        "max_distance: None for the registry's defaults of what the database holds; float_product: "
+        "as "
+        "for match. Returns a summary dict.");
 }
 
 }  // namespace featurebooster::python

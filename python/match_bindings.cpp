@@ -26,13 +26,15 @@ MatchableDescriptors matchable(const py::handle& descriptors, const std::string&
 }
 
 py::tuple match(const py::handle& first, const py::handle& second, std::optional<double> max_ratio,
-                std::optional<double> max_distance, bool cross_check) {
+                std::optional<double> max_distance, bool cross_check,
+                const std::string& float_product) {
   const MatchableDescriptors a = matchable(first, "desc1");
   const MatchableDescriptors b = matchable(second, "desc2");
   MatchOptions options;
   options.max_ratio = max_ratio;
   options.max_distance = max_distance;
   options.cross_check = cross_check;
+  options.product = parse_float_product(float_product);
   const MatchList matches = without_gil([&] { return match_descriptors(a, b, options); });
   const std::vector<double> distances = without_gil([&] { return match_distances(a, b, matches); });
   py::array_t<std::int32_t> pairs({static_cast<py::ssize_t>(matches.size()), py::ssize_t{2}});
@@ -50,11 +52,13 @@ py::tuple match(const py::handle& first, const py::handle& second, std::optional
 
 void add_match(py::module_& m) {
   m.def("match", &match, "desc1"_a, "desc2"_a, "max_ratio"_a = py::none(),
-        "max_distance"_a = py::none(), "cross_check"_a = true,
+        "max_distance"_a = py::none(), "cross_check"_a = true, "float_product"_a = "exact",
         "Nearest-neighbour matching, the same code as `colmap_boost match`. float32 rows: L2 "
         "distance; uint8 rows: packed bits, Hamming distance. max_ratio: Lowe's ratio test "
         "(None: off); max_distance: keep distances <= it (None: off); cross_check: mutual "
-        "nearest neighbours only. Returns (matches, distances): an M x 2 int32 array of (index "
+        "nearest neighbours only; float_product: 'exact', or 'bf16' / 'int8' products on CPUs with "
+        "AVX512-BF16 / VNNI, candidates re-measured exactly (nearly every match the same, faster). "
+        "Returns (matches, distances): an M x 2 int32 array of (index "
         "in desc1, index in desc2), ordered by the first index, and M float64 distances (bits "
         "for binary). A Booster's defaults are in its config['match'].");
 }

@@ -814,3 +814,17 @@ TEST(Match, BadInputsAreRefusedWithClearMessages) {
   EXPECT_THROW(fb::match_float(bad, fb::RowMatrixXf::Zero(3, 8), {}), fb::Error);
   EXPECT_THROW(fb::match_float(fb::RowMatrixXf::Zero(3, 8), bad, {}), fb::Error);
 }
+
+TEST(Match, FloatProductNamesParseAndUnknownOnesAreRefused) {
+  using Product = fb::MatchOptions::Product;
+  EXPECT_EQ(fb::parse_float_product("exact"), Product::kExact);
+  EXPECT_EQ(fb::parse_float_product("bf16"), Product::kBFloat16);
+  EXPECT_EQ(fb::parse_float_product("int8"), Product::kInt8);
+  for (const Product p : {Product::kExact, Product::kBFloat16, Product::kInt8}) {
+    EXPECT_EQ(fb::parse_float_product(fb::float_product_name(p)), p);
+  }
+  for (const char* name : {"", "INT8", "fp16", "int8 "}) {
+    const std::string e = error_of([&] { fb::parse_float_product(name); });
+    EXPECT_NE(e.find("exact, bf16 or int8"), std::string::npos) << name << ": " << e;
+  }
+}

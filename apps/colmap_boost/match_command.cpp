@@ -49,8 +49,12 @@ void print_matched(const fb::MatchDatabaseSummary& s) {
                                     : std::string("no ratio test"))
             << (s.options.max_distance ? ", distance " + std::to_string(*s.options.max_distance)
                                        : std::string())
-            << (s.options.cross_check ? ", mutual" : "") << "): " << s.num_matches << " matches in "
-            << s.seconds << " s, " << pps << " pairs/s\n";
+            << (s.options.cross_check ? ", mutual" : "")
+            << (!s.binary && s.options.product != fb::MatchOptions::Product::kExact
+                    ? std::string(", ") + fb::float_product_name(s.options.product) + " products"
+                    : std::string())
+            << "): " << s.num_matches << " matches in " << s.seconds << " s, " << pps
+            << " pairs/s\n";
   if (s.num_featureless_pairs > 0) {
     std::cout << "skipped " << s.num_featureless_pairs
               << " pairs with an image without keypoints\n";
@@ -149,9 +153,7 @@ void add_match_command(CLI::App& app) {
     }
     if (cmd->count("--max_ratio") > 0) o->max_ratio = *ratio;
     if (cmd->count("--max_distance") > 0) o->max_distance = *distance;
-    o->float_product = *product == "bf16"   ? fb::MatchOptions::Product::kBFloat16
-                       : *product == "int8" ? fb::MatchOptions::Product::kInt8
-                                            : fb::MatchOptions::Product::kExact;
+    o->float_product = fb::parse_float_product(*product);
     o->progress = progress_printer("match", "pairs");
     if (cmd->count("--num_shards") > 0) {
       if (cmd->count("--verify") > 0 && *verify) {

@@ -41,6 +41,7 @@ def match(
     max_ratio: Optional[float] = None,
     max_distance: Optional[float] = None,
     cross_check: bool = True,
+    float_product: str = "exact",
 ) -> Tuple[npt.NDArray[np.int32], npt.NDArray[np.float64]]: ...
 def boost_database(
     database_path: str,
@@ -62,4 +63,5 @@ def match_database(
     raw_feature: str = "sift",
     num_threads: int = 0,
     progress: Optional[ProgressCallback] = None,
+    float_product: str = "exact",
 ) -> dict[str, Any]: ...

@@ -37,6 +37,8 @@ def test_match_refuses_mixed_or_bad_descriptors():
         fb.match(a.astype(np.float64), a.astype(np.float64))
     with pytest.raises(fb.Error, match="max_ratio"):
         fb.match(a, a, max_ratio=-1.0)
+    with pytest.raises(fb.Error, match="float product 'fp16': exact, bf16 or int8"):
+        fb.match(a.astype(np.float32), a.astype(np.float32), float_product="fp16")
 
 
 @pytest.mark.parametrize("model", ["SIFT+Boost-F", "SIFT+Boost-B"])
@@ -58,6 +60,7 @@ def test_database_verbs_equal_colmap_boost(model, boat_database, colmap_boost):
     matched = fb.match_database(str(python), progress=lambda *p: calls.append(p))
     assert calls == [(1, 1)]
     assert matched["num_pairs"] == 1 and matched["binary"] == model.endswith("-B")
+    assert matched["float_product"] == "exact"
     want = read_matches(cli)
     got = read_matches(python)
     assert got.keys() == want.keys()
@@ -76,6 +79,33 @@ def test_database_verbs_equal_colmap_boost(model, boat_database, colmap_boost):
     assert fb.restore_database(str(python)) == 2
     assert {n: i[3].tobytes() for n, i in read_images(python).items()} == \
         {n: i[3].tobytes() for n, i in original.items()}
+
+
+def test_reduced_float_products_equal_colmap_boost(boat_database, colmap_boost):
+    cli = boat_database("cli.db")
+    python = boat_database("python.db")
+    for database in (cli, python):
+        colmap_boost("boost", "--database_path", database, "--model", "SIFT+Boost-F")
+    colmap_boost("match", "--database_path", cli, "--verify", "false", "--float_product", "int8")
+    assert fb.match_database(str(python), float_product="int8")["float_product"] == "int8"
+    want = read_matches(cli)
+    got = read_matches(python)
+    assert got.keys() == want.keys() and len(want) == 1
+    for pair in want:
+        np.testing.assert_array_equal(got[pair], want[pair])
+
+    rows = [i[3].view(np.float32) for i in read_images(python).values()]
+    defaults = fb.Booster.load("SIFT+Boost-F").config["match"]
+    exact, _ = fb.match(rows[0], rows[1], **defaults)
+    for product in ("bf16", "int8"):
+        matches, distances = fb.match(rows[0], rows[1], float_product=product, **defaults)
+        shared = {tuple(m) for m in matches} & {tuple(m) for m in exact}
+        assert len(shared) >= 0.995 * len(exact) > 100
+        # Distances are re-measured on the floats, whatever the product.
+        np.testing.assert_allclose(distances, np.linalg.norm(
+            rows[0][matches[:, 0]] - rows[1][matches[:, 1]], axis=1), rtol=1e-5)
+        if product == "int8":
+            np.testing.assert_array_equal(matches.astype(np.uint32), next(iter(want.values())))
 
 
 def test_a_raising_progress_callback_leaves_the_database_as_it_was(boat_database):

@@ -331,6 +331,25 @@ MatchList match_float_rows(const FloatRows& a, const FloatRows& b, const MatchOp
 
 }  // namespace
 
+MatchOptions::Product parse_float_product(const std::string& name) {
+  if (name == "exact") return MatchOptions::Product::kExact;
+  if (name == "bf16") return MatchOptions::Product::kBFloat16;
+  if (name == "int8") return MatchOptions::Product::kInt8;
+  throw Error("float product '" + name + "': exact, bf16 or int8");
+}
+
+const char* float_product_name(MatchOptions::Product product) {
+  switch (product) {
+    case MatchOptions::Product::kBFloat16:
+      return "bf16";
+    case MatchOptions::Product::kInt8:
+      return "int8";
+    case MatchOptions::Product::kExact:
+      break;
+  }
+  return "exact";
+}
+
 MatchList match_float(const RowMatrixXf& first, const RowMatrixXf& second,
                       const MatchOptions& options) {
   check_options(options, "match_float");

@@ -3,6 +3,7 @@
 #include <array>
 #include <cstdint>
 #include <optional>
+#include <string>
 #include <vector>
 
 #include "featurebooster/core/types.hpp"
@@ -32,6 +33,11 @@ struct MatchOptions {
   enum class Product { kExact, kBFloat16, kInt8 };
   Product product = Product::kExact;
 };
+
+// The products' names on the command line and in Python: "exact", "bf16", "int8" (Error for
+// any other).
+MatchOptions::Product parse_float_product(const std::string& name);
+const char* float_product_name(MatchOptions::Product product);
 
 // (index into the first set, index into the second set), ordered by the first index.
 using MatchList = std::vector<std::array<std::uint32_t, 2>>;

@@ -31,7 +31,8 @@ struct BinaryScan {
 };
 
 // AVX-512 VPOPCNTDQ for rows of 4 or 8 words where detect_isa() allows AVX-512 and the CPU has
-// it, else POPCNT where the CPU has it, else portable code; all give the same result.
+// it and the second set has at most 2^20 rows (16-bit block numbers in its keys), else POPCNT where
+// the CPU has it, else portable code; all give the same result.
 void scan_binary(const BinaryScan& s);
 
 }  // namespace featurebooster::fast
