@@ -75,10 +75,12 @@ endif()
 # The trainer end to end on ORB: a fixed seed gives the same weights, a resumed run ends where an
 # uninterrupted one does, a cache made with other settings is refused, and validation on
 # sequences gives eval_hpatches's MMA@3 (plus, where colmap is installed, the SIFT cache check).
+find_package(Python3 COMPONENTS Interpreter)
 if(TARGET featurebooster_train)
   add_test(NAME Trainer.SeedAndResumeAreReproducible
     COMMAND ${CMAKE_COMMAND} -DTRAIN=$<TARGET_FILE:featurebooster_train>
             -DCOLMAP_BOOST=$<TARGET_FILE:colmap_boost>
+            -DPYTHON=${Python3_EXECUTABLE} -DPLOT=${PROJECT_SOURCE_DIR}/scripts/plot_training_log.py
             -DIMAGES=${PROJECT_SOURCE_DIR}/examples/scene
             -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/tmp/trainer
             -P ${CMAKE_CURRENT_SOURCE_DIR}/run_trainer_test.cmake)
