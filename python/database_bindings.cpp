@@ -93,9 +93,8 @@ void add_database(py::module_& m) {
         "Match a database's pairs ('exhaustive', or 'pairs' with match_list_path lines "
         "'NAME1 NAME2') and write COLMAP's matches table in one transaction, as `colmap_boost "
         "match` does without its geometric verification (run COLMAP's afterwards). max_ratio / "
-        "max_distance: None for the registry's defaults of what the database holds; float_product: "
-        "as "
-        "for match. Returns a summary dict.");
+        "max_distance: None for the registry's defaults of what the database holds; "
+        "float_product: as for match. Returns a summary dict.");
 }
 
 }  // namespace featurebooster::python

@@ -58,9 +58,9 @@ void add_match(py::module_& m) {
         "(None: off); max_distance: keep distances <= it (None: off); cross_check: mutual "
         "nearest neighbours only; float_product: 'exact', or 'bf16' / 'int8' products on CPUs with "
         "AVX512-BF16 / VNNI, candidates re-measured exactly (nearly every match the same, faster). "
-        "Returns (matches, distances): an M x 2 int32 array of (index "
-        "in desc1, index in desc2), ordered by the first index, and M float64 distances (bits "
-        "for binary). A Booster's defaults are in its config['match'].");
+        "Returns (matches, distances): an M x 2 int32 array of (index in desc1, index in desc2), "
+        "ordered by the first index, and M float64 distances (bits for binary). A Booster's "
+        "defaults are in its config['match'].");
 }
 
 }  // namespace featurebooster::python

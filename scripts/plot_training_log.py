@@ -154,8 +154,8 @@ def render(run, title):
     out = ['<svg xmlns="http://www.w3.org/2000/svg" width="%d" height="%d" '
            'font-family="sans-serif">' % (width, height + 24),
            '<rect width="100%" height="100%" fill="white"/>',
-           '<text x="%d" y="18" font-size="16" font-weight="bold">%s</text>' % (MARGIN_L, title)]
-    out = out + ['<g transform="translate(0,24)">']
+           '<text x="%d" y="18" font-size="16" font-weight="bold">%s</text>' % (MARGIN_L, title),
+           '<g transform="translate(0,24)">']
     if run["loss"]:
         out += panel(MARGIN_L, "training loss", [("loss", "#555", run["loss"])], {}, "loss",
                      max_step)

@@ -329,23 +329,25 @@ MatchList match_float_rows(const FloatRows& a, const FloatRows& b, const MatchOp
   return scan_and_measure(a, b, a, b, false, options);
 }
 
+// The names of --float_product and Python's float_product.
+constexpr std::array<std::pair<MatchOptions::Product, const char*>, 3> kProductNames = {{
+    {MatchOptions::Product::kExact, "exact"},
+    {MatchOptions::Product::kBFloat16, "bf16"},
+    {MatchOptions::Product::kInt8, "int8"},
+}};
+
 }  // namespace
 
 MatchOptions::Product parse_float_product(const std::string& name) {
-  if (name == "exact") return MatchOptions::Product::kExact;
-  if (name == "bf16") return MatchOptions::Product::kBFloat16;
-  if (name == "int8") return MatchOptions::Product::kInt8;
+  for (const auto& [product, product_name] : kProductNames) {
+    if (name == product_name) return product;
+  }
   throw Error("float product '" + name + "': exact, bf16 or int8");
 }
 
 const char* float_product_name(MatchOptions::Product product) {
-  switch (product) {
-    case MatchOptions::Product::kBFloat16:
-      return "bf16";
-    case MatchOptions::Product::kInt8:
-      return "int8";
-    case MatchOptions::Product::kExact:
-      break;
+  for (const auto& [p, name] : kProductNames) {
+    if (p == product) return name;
   }
   return "exact";
 }
