@@ -18,8 +18,10 @@ if(TARGET featurebooster_torch)
   add_executable(featurebooster_train featurebooster_train/main.cpp
                  featurebooster_train/multiview_pairs.cpp featurebooster_train/training_loop.cpp
                  featurebooster_train/training_pairs.cpp featurebooster_train/validation.cpp
-                 featurebooster_train/views.cpp)
+                 featurebooster_train/views.cpp featurebooster_train/data_bundle.cpp
+                 featurebooster_train/run_data.cpp)
   target_link_libraries(featurebooster_train PRIVATE featurebooster_torch featurebooster_app_common
-                        featurebooster_scene_renderer opencv_imgcodecs opencv_features2d CLI11::CLI11)
+                        featurebooster_scene_renderer opencv_imgcodecs opencv_features2d CLI11::CLI11
+                        ZLIB::ZLIB)
   install(TARGETS featurebooster_train RUNTIME DESTINATION "${CMAKE_INSTALL_BINDIR}")
 endif()

@@ -91,6 +91,13 @@ if(TARGET featurebooster_train)
             -DSCENES=${PROJECT_SOURCE_DIR}/../shared/data/multiview-gt
             -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/tmp/trainer_multiview
             -P ${CMAKE_CURRENT_SOURCE_DIR}/run_trainer_multiview_test.cmake)
+  # Data bundles: a run on one equals the run on the images and scenes that wrote it.
+  add_test(NAME Trainer.DataBundleRunsEqualImageRuns
+    COMMAND ${CMAKE_COMMAND} -DTRAIN=$<TARGET_FILE:featurebooster_train>
+            -DIMAGES=${PROJECT_SOURCE_DIR}/examples/scene
+            -DSCENES=${PROJECT_SOURCE_DIR}/../shared/data/multiview-gt
+            -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/tmp/trainer_bundle
+            -P ${CMAKE_CURRENT_SOURCE_DIR}/run_trainer_bundle_test.cmake)
   # Rendered scenes (--rendered_scenes) on ORB: rendered once, trained on, refused when changed.
   add_test(NAME Trainer.RenderedScenes
     COMMAND ${CMAKE_COMMAND} -DTRAIN=$<TARGET_FILE:featurebooster_train>

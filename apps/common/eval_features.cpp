@@ -205,6 +205,7 @@ EvalNetworkInput eval_network_input(const std::string& dir, const std::string& n
     in.geometry =
         fb::geometry_from_opencv(orb.keypoints, c.opencv_size_divisor, orb.width, orb.height);
     in.descriptors = fb::unpack_bits_pm1(orb.bits);
+    in.raw_descriptors = orb.bits;
     return in;
   }
   const SiftCache::Raw& raw = sift.get(dir, name);
@@ -212,6 +213,7 @@ EvalNetworkInput eval_network_input(const std::string& dir, const std::string& n
   in.keypoints = raw.keypoints.leftCols(2).array() - 0.5F;
   in.geometry = fb::geometry_from_colmap(raw.keypoints, raw.width, raw.height);
   in.descriptors = fb::sift_input_from_uint8(c.descriptor_input, raw.descriptors);
+  in.raw_descriptors = raw.descriptors;
   return in;
 }
 

@@ -23,6 +23,8 @@ struct EvalNetworkInput {
   featurebooster::RowMatrixXf keypoints;    // N x 2 pixels, pixel centre at 0
   featurebooster::RowMatrixXf geometry;     // the network's geometry input
   featurebooster::RowMatrixXf descriptors;  // its descriptor input, by the configuration's recipe
+  featurebooster::RowMatrixXu8
+      raw_descriptors;  // what the recipe made it from (SIFT bytes, ORB bits)
 };
 
 // featurebooster::default_eval_sift_args() as one command-line string.

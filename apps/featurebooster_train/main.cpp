@@ -39,8 +39,8 @@ int main(int argc, char** argv) {
       "featurebooster_train: train a FeatureBooster network on homography pairs of an image "
       "folder and real pairs of scenes with known cameras"};
   TrainOptions o;
-  app.add_option("--image_path", o.image_path, "Folder of training images")
-      ->required()
+  app.add_option("--image_path", o.image_path,
+                 "Folder of training images (required unless --data_bundle_path)")
       ->check(CLI::ExistingDirectory);
   add_renamed_option(&app, "--workspace_path", "--work_path", o.workspace_path,
                      "Cache of pairs and features, checkpoints", true);
@@ -171,7 +171,31 @@ int main(int argc, char** argv) {
              "Print the validation of the raw descriptors and of the start (--init or "
              "--init_path) and exit");
   add_switch(&app, "--resume", o.resume, "Continue from WORK/checkpoint.safetensors");
+  app.add_option("--device", o.device,
+                 "Where to train: cpu, or cuda when the trainer was built against a CUDA LibTorch "
+                 "(docs/training.md)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"cpu", "cuda"}));
+  CLI::Option* bundle =
+      app.add_option("--data_bundle_path", o.data_bundle,
+                     "Train and validate on this data bundle (what --write_data_bundle_path wrote: "
+                     "no images, scenes or COLMAP needed) instead of --image_path and the scenes")
+          ->check(CLI::ExistingFile);
+  // The bundle holds the data: the options that make data would be ignored, so they are refused.
+  for (const char* makes_data :
+       {"--image_path", "--pairs_per_image", "--max_num_features", "--validation_fraction",
+        "--validation_sequences_path", "--validation_sequences", "--write_sequences_path",
+        "--write_sequences", "--multiview_path", "--multiview_holdout",
+        "--multiview_validation_path", "--multiview_scale", "--rendered_scenes",
+        "--rendered_views"})
+    bundle->excludes(app.get_option(makes_data));
+  app.add_option("--write_data_bundle_path", o.write_data_bundle,
+                 "Prepare the data as for training (pairs, features, labels), write it here as "
+                 "one compact file (a .fbdata bundle, for --data_bundle_path) and exit")
+      ->excludes(bundle);
   return run_command_line(app, argc, argv, [&] {
+    if (o.image_path.empty() && o.data_bundle.empty())
+      throw fb::Error("--image_path is required (or --data_bundle_path)");
     if (o.negative_px < o.positive_px)
       throw fb::Error("--negative_px must be at least --positive_px");
     if (o.teacher.empty() != (o.distill_weight == 0.0))

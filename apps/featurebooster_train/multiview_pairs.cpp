@@ -234,7 +234,7 @@ LabelledAccuracy labelled_accuracy(const Pair& p, const RowMatrixXf& first,
   mutual.cross_check = true;
   const MatchList m = binary ? match_binary(pack_signs(first), pack_signs(second), mutual)
                              : match_float(first, second, mutual);
-  const torch::Tensor labels = p.labels.contiguous();
+  const torch::Tensor labels = p.labels.to(torch::kCPU).contiguous();
   const std::int8_t* l = labels.data_ptr<std::int8_t>();
   const auto columns = static_cast<std::size_t>(labels.size(1));
   const JudgedMatches j = judge_matches(

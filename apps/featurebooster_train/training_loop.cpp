@@ -17,6 +17,7 @@
 
 #include "json_output.hpp"
 #include "optimizer_state.hpp"
+#include "run_data.hpp"
 #include "teacher.hpp"
 #include "training_data.hpp"
 #include "training_pairs.hpp"
@@ -37,12 +38,14 @@ torch::Tensor distances(const torch::Tensor& a, const torch::Tensor& b, bool bin
   return binary ? fb::binary_distances(a, b) : fb::float_distances(a, b);
 }
 
-torch::Tensor labels_of(const Pair& p, double positive_px, double negative_px) {
+torch::Tensor labels_of(const Pair& p, double positive_px, double negative_px,
+                        const torch::Device& device) {
   if (p.real()) return p.labels.to(torch::kInt32);
   const Eigen::MatrixXi l = fb::homography_labels(p.first.keypoints, p.second.keypoints,
                                                   p.homography, positive_px, negative_px);
   const Eigen::Matrix<int, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> r = l;
-  return torch::from_blob(const_cast<int*>(r.data()), {r.rows(), r.cols()}, torch::kInt32).clone();
+  return torch::from_blob(const_cast<int*>(r.data()), {r.rows(), r.cols()}, torch::kInt32)
+      .to(device, /*non_blocking=*/false, /*copy=*/true);
 }
 
 double learning_rate(const TrainOptions& o, int step) {
@@ -54,7 +57,7 @@ double learning_rate(const TrainOptions& o, int step) {
 }  // namespace
 
 void train(const TrainOptions& o) {
-  if (o.output_path.empty() && !o.validate_only) {
+  if (o.output_path.empty() && !o.validate_only && o.write_data_bundle.empty()) {
     throw fb::Error("--output_path is required to train");
   }
   torch::manual_seed(o.seed);
@@ -73,28 +76,20 @@ void train(const TrainOptions& o) {
                                                              : fb::resolve_config(o.model_config);
   if (c.feature != "sift" && c.feature != "orb")
     throw fb::Error("the trainer extracts sift or orb; '" + c.name + "' needs " + c.feature);
-  const auto [images, validation] = split_images(o);
-  const std::vector<Pair> train_pairs =
-      o.validate_only || o.multiview_fraction >= 1.0
-          ? std::vector<Pair>{}
-          : prepare_homography_pairs(images, o.pairs_per_image, "train", o, c);
-  const std::vector<Pair> val_pairs = o.validation_sequences.empty()
-                                          ? prepare_homography_pairs(validation, 1, "val", o, c)
-                                          : sequence_pairs(o, c);
-  fb::train::MultiviewPairs real;
-  if (!o.multiview.train_scenes.empty() || !o.multiview.validation_scenes.empty() ||
-      (o.multiview.rendered_scenes > 0 && !o.validate_only)) {
-    fb::train::MultiviewSource source = o.multiview;
-    for (const fs::path& p : images) source.textures.push_back(p.string());
-    source.seed = o.seed;
-    if (o.validate_only) source.rendered_scenes = 0;
-    real = fb::train::prepare_multiview(source, c, o.workspace_path);
-  }
-  if (o.validate_only) real.train.clear();
+  const torch::Device device = training_device(o.device);
+  TrainingData data = training_data(o, c);
+  const std::vector<Pair>& train_pairs = data.train;
+  const std::vector<Pair>& val_pairs = data.validation;
+  const fb::train::MultiviewPairs& real = data.real;
   std::cerr << "train: " << train_pairs.size() << " homography and " << real.train.size()
             << " real training pairs; " << val_pairs.size() << " homography validation pairs"
             << (o.validation_sequences.empty() ? "" : " (from " + o.validation_sequences + ")")
             << ", " << real.validation.size() << " real\n";
+  if (!o.write_data_bundle.empty()) {
+    const std::uintmax_t bytes = write_data_bundle(o.write_data_bundle, data, c);
+    std::cout << "wrote " << o.write_data_bundle << " (" << bytes / 1e6 << " MB)\n";
+    return;
+  }
   if (!o.validate_only && train_pairs.empty() && real.train.empty())
     throw fb::Error("no training pairs");
 
@@ -119,6 +114,8 @@ void train(const TrainOptions& o) {
         "authors' .pth), not '" +
         o.init + "'");
   }
+  model->to(device);
+  move_to(data, device);
   torch::optim::AdamW optimiser(fb::trainable_parameters(model, o.projection_only),
                                 torch::optim::AdamWOptions(o.lr));
   int start = 0;
@@ -139,7 +136,10 @@ void train(const TrainOptions& o) {
     std::cerr << "train: resumed at step " << start << '\n';
   }
   std::optional<fb::DistillationTeacher> teacher;
-  if (!o.teacher.empty()) teacher.emplace(fb::load_model(o.teacher), c);
+  if (!o.teacher.empty()) {
+    teacher.emplace(fb::load_model(o.teacher), c);
+    teacher->to(device);
+  }
   const bool binary = c.binary;
   const bool input_binary = c.descriptor_input == fb::DescriptorInput::kBitsPlusMinusOne;
   // What selects the best checkpoint: the homography validation's MMA@3, averaged with the
@@ -182,7 +182,7 @@ void train(const TrainOptions& o) {
       const std::size_t index =
           std::uniform_int_distribution<std::size_t>(0, pool.size() - 1)(pick);
       const Pair& p = pool[index];
-      const torch::Tensor labels = labels_of(p, o.positive_px, o.negative_px);
+      const torch::Tensor labels = labels_of(p, o.positive_px, o.negative_px, device);
       // fixed: computed once per pair
       fb::FastApResult& original = (from_real ? real_originals : originals)[index];
       if (!original.ap.defined()) {

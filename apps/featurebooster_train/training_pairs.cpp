@@ -135,7 +135,7 @@ std::vector<Pair> sequence_pairs(const TrainOptions& o, const fb::ModelConfig& c
   SiftCache sift(extraction_options(ExtractionCli{}));
   const auto view_of = [&](const fb::HpatchesSequence& s, std::size_t k) {
     const EvalNetworkInput in = eval_network_input(s.path, s.images[k], c, sift);
-    return network_view(in.geometry, in.descriptors, in.keypoints);
+    return feature_view(in.geometry, in.keypoints, in.raw_descriptors, c);
   };
   std::vector<Pair> pairs;
   for (const auto& s : sequences) {

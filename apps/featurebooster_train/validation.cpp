@@ -11,7 +11,7 @@ namespace {
 // The model's outputs (or, not boosted, the raw descriptors) of one view.
 fb::RowMatrixXf outputs_of(fb::TorchBooster& model, const View& v, bool boosted) {
   torch::Tensor out = boosted ? model->forward(v.geometry, v.descriptors) : v.descriptors;
-  out = out.contiguous();
+  out = out.to(torch::kCPU).contiguous();
   return Eigen::Map<const fb::RowMatrixXf>(out.data_ptr<float>(), out.size(0), out.size(1));
 }
 

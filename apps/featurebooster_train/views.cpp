@@ -17,9 +17,16 @@ torch::Tensor tensor_of(const RowMatrixXf& m) {
 
 }  // namespace
 
-View network_view(const RowMatrixXf& geometry, const RowMatrixXf& descriptors,
-                  const RowMatrixXf& keypoints) {
-  return {tensor_of(geometry), tensor_of(descriptors), keypoints};
+View feature_view(const RowMatrixXf& geometry, const RowMatrixXf& keypoints,
+                  const RowMatrixXu8& raw_descriptors, const ModelConfig& c) {
+  const RowMatrixXf descriptors = c.descriptor_input == DescriptorInput::kBitsPlusMinusOne
+                                      ? unpack_bits_pm1(raw_descriptors)
+                                      : sift_input_from_uint8(c.descriptor_input, raw_descriptors);
+  const torch::Tensor raw =
+      torch::from_blob(const_cast<unsigned char*>(raw_descriptors.data()),
+                       {raw_descriptors.rows(), raw_descriptors.cols()}, torch::kUInt8)
+          .clone();
+  return {tensor_of(geometry), tensor_of(descriptors), keypoints, raw};
 }
 
 View orb_view(const cv::Mat& image, const ModelConfig& c, int max_features) {
@@ -31,24 +38,18 @@ View orb_view(const cv::Mat& image, const ModelConfig& c, int max_features) {
   for (int i = 0; i < desc.rows; ++i)
     std::copy(desc.ptr<unsigned char>(i), desc.ptr<unsigned char>(i) + desc.cols,
               bits.row(i).data());
-  View v;
-  v.geometry = tensor_of(g);
-  v.descriptors = tensor_of(unpack_bits_pm1(bits));
-  v.keypoints.resize(static_cast<Eigen::Index>(kps.size()), 2);
+  RowMatrixXf keypoints(static_cast<Eigen::Index>(kps.size()), 2);
   for (std::size_t i = 0; i < kps.size(); ++i)
-    v.keypoints.row(static_cast<Eigen::Index>(i)) << kps[i].pt.x, kps[i].pt.y;
-  return v;
+    keypoints.row(static_cast<Eigen::Index>(i)) << kps[i].pt.x, kps[i].pt.y;
+  return feature_view(g, keypoints, bits, c);
 }
 
 View sift_view(const ColmapDatabase& db, const ColmapImage& im, const ModelConfig& c) {
   const RowMatrixXf k = db.keypoints(im.image_id);
   const DescriptorBlob blob = db.descriptors(im.image_id);
-  View v;
-  v.geometry = tensor_of(geometry_from_colmap(k, im.width, im.height));
-  v.descriptors = tensor_of(sift_input_from_uint8(
-      c.descriptor_input, Eigen::Map<const RowMatrixXu8>(blob.data.data(), blob.rows, blob.cols)));
-  v.keypoints = k.leftCols(2).array() - 0.5F;  // COLMAP's pixel centre is at 0.5
-  return v;
+  const RowMatrixXf keypoints = k.leftCols(2).array() - 0.5F;  // COLMAP's pixel centre is at 0.5
+  return feature_view(geometry_from_colmap(k, im.width, im.height), keypoints,
+                      Eigen::Map<const RowMatrixXu8>(blob.data.data(), blob.rows, blob.cols), c);
 }
 
 void extract_colmap_sift(const std::string& image_dir, const std::string& db_path, int max_features,

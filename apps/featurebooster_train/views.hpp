@@ -14,6 +14,9 @@ namespace featurebooster::train {
 struct View {
   torch::Tensor geometry, descriptors;  // network inputs
   RowMatrixXf keypoints;                // pixels, centre at 0
+  // The extractor's bytes the descriptors were made from (SIFT's 128, ORB's 32 packed bits):
+  // what a data bundle keeps, since the input recipe remakes the descriptors from them exactly.
+  torch::Tensor raw_descriptors;  // uint8, rows x bytes
 };
 
 // Homography pairs label their keypoints from `homography`; real pairs (photographs with
@@ -26,9 +29,10 @@ struct Pair {
   bool real() const { return labels.defined(); }
 };
 
-// A view of network inputs computed elsewhere (e.g. the evaluations' eval_network_input()).
-View network_view(const RowMatrixXf& geometry, const RowMatrixXf& descriptors,
-                  const RowMatrixXf& keypoints);
+// A view of an extractor's output: the configuration's input recipe makes its descriptors
+// from `raw_descriptors` (SIFT bytes, or ORB's packed bits for a +-1 input).
+View feature_view(const RowMatrixXf& geometry, const RowMatrixXf& keypoints,
+                  const RowMatrixXu8& raw_descriptors, const ModelConfig& c);
 // OpenCV ORB (the evaluations' settings), up to `max_features`.
 View orb_view(const cv::Mat& image, const ModelConfig& c, int max_features);
 // COLMAP SIFT of one database image, with the configuration's input recipe.

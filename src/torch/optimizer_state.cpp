@@ -11,7 +11,7 @@ std::string state_key(const torch::Tensor& parameter) {
 }
 
 Tensor to_tensor(const torch::Tensor& t) {
-  const torch::Tensor c = t.detach().to(torch::kFloat32).contiguous();
+  const torch::Tensor c = t.detach().to(torch::kCPU, torch::kFloat32).contiguous();
   Tensor out;
   out.shape.assign(c.sizes().begin(), c.sizes().end());
   out.data.assign(c.data_ptr<float>(), c.data_ptr<float>() + c.numel());
@@ -50,7 +50,7 @@ void load_optimizer_state(const std::string& path, torch::optim::AdamW& optimise
     for (const char* part : {".exp_avg", ".exp_avg_sq"}) {
       const auto t = file.tensors.find(p.key() + part);
       if (t == file.tensors.end()) throw Error(path + ": no '" + p.key() + part + "'");
-      const torch::Tensor value = from_tensor(t->second);
+      const torch::Tensor value = from_tensor(t->second).to(p.value().device());
       if (value.sizes() != p.value().sizes())
         throw Error(path + ": '" + p.key() + part + "' has the wrong shape");
       if (std::string(part) == ".exp_avg") {

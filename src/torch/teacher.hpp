@@ -18,6 +18,8 @@ class DistillationTeacher {
   // Constants (no gradient): keypoints of the first image by those of the second.
   torch::Tensor distances(const torch::Tensor& geometry1, const torch::Tensor& descriptors1,
                           const torch::Tensor& geometry2, const torch::Tensor& descriptors2);
+  // Computes on `device` (its inputs must be there).
+  void to(const torch::Device& device) { model_->to(device); }
 
  private:
   TorchBooster model_;
