@@ -209,14 +209,26 @@ std::optional<ShiftedBytes> shifted_bytes(const FloatRows& a, const FloatRows& b
   return q;
 }
 
+// A set to scan with what the scan needs of it, found once per set.
+struct ScanSet {
+  const FloatRows& rows;
+  Eigen::VectorXf norms;
+  fast::IntegerKind kind;
+};
+ScanSet scan_set(const FloatRows& rows) {
+  return {rows, squared_norms(rows), integer_kind(rows.values)};
+}
+
 // Candidates from the products of `scan_a` and `scan_b`, re-measured on `a` and `b` (the same
 // sets, or what they were quantised from when `quantised`).
-MatchList scan_and_measure(const FloatRows& scan_a, const FloatRows& scan_b, const FloatRows& a,
+MatchList scan_and_measure(const ScanSet& set_a, const ScanSet& set_b, const FloatRows& a,
                            const FloatRows& b, bool quantised, const MatchOptions& options) {
+  const FloatRows& scan_a = set_a.rows;
+  const FloatRows& scan_b = set_b.rows;
   const RowMatrixXf& first = scan_a.values;
   const RowMatrixXf& second = scan_b.values;
-  const Eigen::VectorXf first_norms = squared_norms(scan_a);
-  const Eigen::VectorXf second_norms = squared_norms(scan_b);
+  const Eigen::VectorXf& first_norms = set_a.norms;
+  const Eigen::VectorXf& second_norms = set_b.norms;
 
   const auto n = static_cast<int>(first.rows());
   const auto m = static_cast<int>(second.rows());
@@ -224,9 +236,8 @@ MatchList scan_and_measure(const FloatRows& scan_a, const FloatRows& scan_b, con
   const fast::Isa isa = fast::detect_isa();
   const bool bf16 =
       isa == fast::Isa::kAvx512 && fast::precision_supported(isa, fast::Precision::kBFloat16);
-  const fast::IntegerKind first_kind = integer_kind(first);
-  const fast::IntegerKind second_kind =
-      first_kind.exact_in_bf16 ? integer_kind(second) : fast::IntegerKind{false, false};
+  const fast::IntegerKind& first_kind = set_a.kind;
+  const fast::IntegerKind& second_kind = set_b.kind;
   const bool lossless = bf16 && first_kind.exact_in_bf16 && second_kind.exact_in_bf16;
   const bool bf16_products =
       bf16 && !lossless && options.product == MatchOptions::Product::kBFloat16;
@@ -313,20 +324,23 @@ MatchList scan_and_measure(const FloatRows& scan_a, const FloatRows& scan_b, con
 }
 
 MatchList match_float_rows(const FloatRows& a, const FloatRows& b, const MatchOptions& options) {
+  const ScanSet set_a = scan_set(a);
+  const ScanSet set_b = scan_set(b);
   // Also catches values so large that the squared norms overflow the float products.
-  if (!squared_norms(a).allFinite() || !squared_norms(b).allFinite()) {
+  if (!set_a.norms.allFinite() || !set_b.norms.allFinite()) {
     throw Error("match_float: descriptors must be finite (NaN, infinite or overflowing values)");
   }
   const fast::Isa isa = fast::detect_isa();
   // Sets of bytes already get exact byte products.
   if (options.product == MatchOptions::Product::kInt8 && fast::bytes_supported(isa) &&
-      !(integer_kind(a.values).bytes && integer_kind(b.values).bytes)) {
+      !(set_a.kind.bytes && set_b.kind.bytes)) {
     if (const std::optional<ShiftedBytes> q = shifted_bytes(a, b)) {
-      return scan_and_measure({q->first, &q->first_scale}, {q->second, &q->second_scale}, a, b,
-                              true, options);
+      const FloatRows first{q->first, &q->first_scale};
+      const FloatRows second{q->second, &q->second_scale};
+      return scan_and_measure(scan_set(first), scan_set(second), a, b, true, options);
     }
   }
-  return scan_and_measure(a, b, a, b, false, options);
+  return scan_and_measure(set_a, set_b, a, b, false, options);
 }
 
 // The names of --float_product and Python's float_product.
