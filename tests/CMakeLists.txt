@@ -94,6 +94,7 @@ if(TARGET featurebooster_train)
   # Data bundles: a run on one equals the run on the images and scenes that wrote it.
   add_test(NAME Trainer.DataBundleRunsEqualImageRuns
     COMMAND ${CMAKE_COMMAND} -DTRAIN=$<TARGET_FILE:featurebooster_train>
+            -DPYTHON=${Python3_EXECUTABLE}
             -DIMAGES=${PROJECT_SOURCE_DIR}/examples/scene
             -DSCENES=${PROJECT_SOURCE_DIR}/../shared/data/multiview-gt
             -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/tmp/trainer_bundle

@@ -50,16 +50,24 @@ if(NOT output MATCHES "train: [0-9]+ homography and [1-9][0-9]* real training pa
 endif()
 
 # Refused: a bundle beside an option that makes data, for another feature, with other labels,
-# truncated, or a file that is no bundle; none of them writes a model.
+# truncated, corrupt, or a file that is no bundle; none of them writes a model.
 set(bad --workspace_path ${WORK_DIR}/bad --output_path ${WORK_DIR}/bad.safetensors)
 set(orb_bundle --data_bundle_path ${WORK_DIR}/orb.fbdata)
 execute_process(COMMAND head -c 300000 ${WORK_DIR}/orb.fbdata
                 OUTPUT_FILE ${WORK_DIR}/truncated.fbdata)
+# One byte changed in the middle of the compressed stream: its checksum, if nothing else, fails.
+execute_process(COMMAND ${PYTHON} -c "import sys; b = bytearray(open(sys.argv[1], 'rb').read()); \
+b[len(b) // 2] ^= 0x55; open(sys.argv[2], 'wb').write(b)" ${WORK_DIR}/orb.fbdata
+                ${WORK_DIR}/flipped.fbdata RESULT_VARIABLE rc)
+if(NOT rc EQUAL 0)
+  message(FATAL_ERROR "could not write flipped.fbdata")
+endif()
 foreach(case
     "${orb_bundle};${model};--image_path;${IMAGES}@--image_path excludes --data_bundle_path"
     "${orb_bundle};--model_config;SIFT+Boost-F@holds orb features, but 'SIFT[+]Boost-F' boosts sift"
     "${orb_bundle};${model};--positive_px;2@was labelled with .*positive_px.:3.0.*this run asks for .*positive_px.:2.0"
     "--data_bundle_path;${WORK_DIR}/truncated.fbdata;${model}@truncated.fbdata' is truncated"
+    "--data_bundle_path;${WORK_DIR}/flipped.fbdata;${model}@flipped.fbdata' is corrupt"
     "--data_bundle_path;${WORK_DIR}/orb-images.safetensors;${model}@is not a featurebooster_train data bundle")
   string(REPLACE "@" ";" parts "${case}")
   list(POP_BACK parts expected)
