@@ -61,10 +61,11 @@ class GzWriter {
 
 class GzReader {
  public:
-  explicit GzReader(const std::string& path) : path_(path), file_(gzopen(path.c_str(), "rb")) {
+  explicit GzReader(const std::string& path) : path_(path) {
     std::error_code error;
     const std::uintmax_t size = fs::file_size(path, error);
-    if (file_ == nullptr || error) throw Error("cannot read data bundle '" + path + "'");
+    if (!error) file_ = gzopen(path.c_str(), "rb");
+    if (file_ == nullptr) throw Error("cannot read data bundle '" + path + "'");
     budget_ = size * kMaxExpansion + 4096;
   }
   GzReader(const GzReader&) = delete;
@@ -105,7 +106,7 @@ class GzReader {
 
  private:
   std::string path_;
-  gzFile file_;
+  gzFile file_ = nullptr;
   std::uint64_t budget_ = 0;
 };
 
