@@ -49,6 +49,28 @@ if(NOT output MATCHES "train: [0-9]+ homography and [1-9][0-9]* real training pa
   message(FATAL_ERROR "the ORB bundle lacks homography or real pairs")
 endif()
 
+# Several bundles train together: a second, homography-only ORB bundle at another feature count
+# beside the first; the run on both holds the pairs of each, and its validation at the start is
+# their pair-weighted mean.
+run_trainer(0 ${model} --image_path ${IMAGES} --max_num_features 250 --pairs_per_image 1
+            --workspace_path ${WORK_DIR}/orb2-work --write_data_bundle_path ${WORK_DIR}/orb2.fbdata)
+foreach(run orb orb2 both)
+  set(bundles --data_bundle_path ${WORK_DIR}/${run}.fbdata)
+  if(run STREQUAL "both")
+    set(bundles --data_bundle_path ${WORK_DIR}/orb.fbdata --data_bundle_path ${WORK_DIR}/orb2.fbdata)
+  endif()
+  run_trainer(0 ${model} ${bundles} --workspace_path ${WORK_DIR}/${run}-mix
+              --output_path ${WORK_DIR}/${run}-mix.safetensors)
+  file(WRITE ${WORK_DIR}/${run}-mix.log "${output}")
+endforeach()
+execute_process(COMMAND ${PYTHON} ${CMAKE_CURRENT_LIST_DIR}/check_bundles_together.py
+                        ${WORK_DIR}/orb-mix.log ${WORK_DIR}/orb2-mix.log ${WORK_DIR}/both-mix.log
+                RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE out)
+if(NOT rc EQUAL 0)
+  message(FATAL_ERROR "two bundles together: ${out}")
+endif()
+message(STATUS "${out}")
+
 # Refused: a bundle beside an option that makes data, for another feature, with other labels,
 # truncated, corrupt, or a file that is no bundle; none of them writes a model.
 set(bad --workspace_path ${WORK_DIR}/bad --output_path ${WORK_DIR}/bad.safetensors)

@@ -177,9 +177,11 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::IsMember({"cpu", "cuda"}));
   CLI::Option* bundle =
-      app.add_option("--data_bundle_path", o.data_bundle,
+      app.add_option("--data_bundle_path", o.data_bundles,
                      "Train and validate on this data bundle (what --write_data_bundle_path wrote: "
-                     "no images, scenes or COLMAP needed) instead of --image_path and the scenes")
+                     "no images, scenes or COLMAP needed) instead of --image_path and the scenes; "
+                     "repeated: on all their pairs together (bundles made at different sizes or "
+                     "feature counts)")
           ->check(CLI::ExistingFile);
   // The bundle holds the data: the options that make data would be ignored, so they are refused.
   for (const char* makes_data :
@@ -194,7 +196,7 @@ int main(int argc, char** argv) {
                  "one compact file (a .fbdata bundle, for --data_bundle_path) and exit")
       ->excludes(bundle);
   return run_command_line(app, argc, argv, [&] {
-    if (o.image_path.empty() && o.data_bundle.empty())
+    if (o.image_path.empty() && o.data_bundles.empty())
       throw fb::Error("--image_path is required (or --data_bundle_path)");
     if (o.negative_px < o.positive_px)
       throw fb::Error("--negative_px must be at least --positive_px");

@@ -26,6 +26,10 @@ void refuse_labels_made_otherwise(const std::string& bundle, const nlohmann::jso
   }
 }
 
+void append(std::vector<Pair>& to, std::vector<Pair>& from) {
+  to.insert(to.end(), std::make_move_iterator(from.begin()), std::make_move_iterator(from.end()));
+}
+
 }  // namespace
 
 torch::Device training_device(const std::string& name) {
@@ -62,12 +66,20 @@ void move_to(TrainingData& data, const torch::Device& device) {
 
 TrainingData training_data(const TrainOptions& o, const fb::ModelConfig& c) {
   TrainingData data;
-  if (!o.data_bundle.empty()) {
+  if (!o.data_bundles.empty()) {
     fs::create_directories(o.workspace_path);  // for checkpoints
-    data = read_data_bundle(o.data_bundle, c);
-    refuse_labels_made_otherwise(o.data_bundle, data.made_with, o);
-    std::cerr << "train: data from " << o.data_bundle << ", made with " << data.made_with.dump()
-              << '\n';
+    data.made_with = nlohmann::json::array();
+    for (const std::string& path : o.data_bundles) {
+      TrainingData bundle = read_data_bundle(path, c);
+      refuse_labels_made_otherwise(path, bundle.made_with, o);
+      std::cerr << "train: data from " << path << ", made with " << bundle.made_with.dump() << '\n';
+      append(data.train, bundle.train);
+      append(data.validation, bundle.validation);
+      append(data.real.train, bundle.real.train);
+      append(data.real.validation, bundle.real.validation);
+      data.made_with.push_back(bundle.made_with);
+    }
+    if (data.made_with.size() == 1) data.made_with = data.made_with[0];
   } else {
     const auto [images, validation] = split_images(o);
     if (!o.validate_only && o.multiview_fraction < 1.0)

@@ -11,9 +11,9 @@ namespace featurebooster::train {
 
 // The device --device names; refused when this LibTorch cannot use it.
 torch::Device training_device(const std::string& name);
-// The run's pairs: read from --data_bundle_path, or made (and cached in the work folder) from
-// --image_path and the scenes, with the settings that made them. --validate_only keeps only the
-// validation pairs.
+// The run's pairs: read from the --data_bundle_path files (all their pairs together), or made
+// (and cached in the work folder) from --image_path and the scenes, with the settings that made
+// them. --validate_only keeps only the validation pairs.
 TrainingData training_data(const TrainOptions& o, const ModelConfig& c);
 // Moves every pair's network inputs, and the real training pairs' labels, to `device`; views
 // shared by pairs stay shared. Validation reads real pairs' labels on the CPU.

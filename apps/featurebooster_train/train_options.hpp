@@ -1,6 +1,7 @@
 #pragma once
 // What the trainer is asked to do: its command line (main.cpp) as one struct.
 #include <string>
+#include <vector>
 
 #include "fastap.hpp"
 #include "multiview_pairs.hpp"
@@ -37,9 +38,9 @@ struct TrainOptions {
   MultiviewSource multiview;         // real pairs, see prepare_multiview()
   double multiview_fraction = 0.5;   // of each batch, when there are real pairs
   bool validate_only = false;        // print the validation of --init and exit
-  std::string data_bundle;           // set: train on this data bundle (data_bundle.hpp)
-  std::string write_data_bundle;     // set: write the prepared data as a bundle here, exit
-  std::string device = "cpu";        // where LibTorch trains: cpu, or cuda with a CUDA LibTorch
+  std::vector<std::string> data_bundles;  // set: train on these (data_bundle.hpp)
+  std::string write_data_bundle;          // set: write the prepared data here as a bundle, exit
+  std::string device = "cpu";             // where LibTorch trains: cpu, or cuda (CUDA LibTorch)
   BoostTerm boost_term = BoostTerm::kPerQuery;
 };
 
