@@ -15,7 +15,7 @@ namespace featurebooster::train {
 struct TrainingData {
   std::vector<Pair> train, validation;  // homography pairs (validation: sequences or crops)
   MultiviewPairs real;                  // real and rendered pairs
-  nlohmann::json made_with;             // the settings that made them, kept in the bundle
+  nlohmann::json made_with;             // the settings that made them (a bundle keeps its own)
 };
 
 // Per keypoint: geometry and pixel position (float32) and the extractor's bytes (SIFT's 128,

@@ -68,7 +68,6 @@ TrainingData training_data(const TrainOptions& o, const fb::ModelConfig& c) {
   TrainingData data;
   if (!o.data_bundles.empty()) {
     fs::create_directories(o.workspace_path);  // for checkpoints
-    data.made_with = nlohmann::json::array();
     for (const std::string& path : o.data_bundles) {
       TrainingData bundle = read_data_bundle(path, c);
       refuse_labels_made_otherwise(path, bundle.made_with, o);
@@ -77,9 +76,7 @@ TrainingData training_data(const TrainOptions& o, const fb::ModelConfig& c) {
       append(data.validation, bundle.validation);
       append(data.real.train, bundle.real.train);
       append(data.real.validation, bundle.real.validation);
-      data.made_with.push_back(bundle.made_with);
     }
-    if (data.made_with.size() == 1) data.made_with = data.made_with[0];
   } else {
     const auto [images, validation] = split_images(o);
     if (!o.validate_only && o.multiview_fraction < 1.0)
