@@ -23,7 +23,14 @@ Progress progress_from(const std::optional<py::function>& callback) {
 }
 
 py::dict state_dict(const DescriptorState& s) {
-  return py::dict("kind"_a = s.kind, "model"_a = s.model, "width"_a = s.width);
+  py::object match = py::none();
+  if (s.match) {
+    py::dict m;
+    if (s.match->max_ratio) m["max_ratio"] = *s.match->max_ratio;
+    if (s.match->max_distance) m["max_distance"] = *s.match->max_distance;
+    match = m;
+  }
+  return py::dict("kind"_a = s.kind, "model"_a = s.model, "width"_a = s.width, "match"_a = match);
 }
 
 py::dict boost_database(const std::string& database_path, const std::string& model,

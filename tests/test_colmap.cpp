@@ -408,6 +408,46 @@ TEST_P(Colmap, BinaryMatchingUsesTheHammingDistanceTest) {
   }
 }
 
+fb::RowMatrixXf as_floats(const fb::DescriptorBlob& b) {
+  fb::RowMatrixXf out(b.rows, b.cols / 4);
+  std::memcpy(out.data(), b.data.data(), b.data.size());
+  return out;
+}
+
+TEST_P(Colmap, AModelOutsideTheRegistryKeepsItsOwnMatchDefaults) {
+  fb::ModelConfig c = fb::registry_model("SIFT+Boost-F");
+  c.name = "my-booster";
+  c.attentional_layers = 2;
+  c.match = {0.7, std::nullopt};
+  const std::string model = dir_ + "/my-booster.safetensors";
+  fb::save_model(model, c, fb::random_weights(c, 5));
+  ASSERT_EQ(colmap_boost("boost --database_path " + db_ + " --model " + model).status, 0);
+  const auto state =
+      fb::ColmapDatabase(db_, fb::ColmapDatabase::Mode::kReadOnly).descriptor_state();
+  ASSERT_TRUE(state.match.has_value());
+  EXPECT_EQ(state.match->max_ratio, 0.7);
+  EXPECT_FALSE(state.match->max_distance.has_value());
+
+  const auto r = colmap_boost("match --database_path " + db_ + " --verify 0");
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_TRUE(fbtest::contains(r.output, "ratio 0.7")) << r.output;
+  const fb::ColmapDatabase db(db_, fb::ColmapDatabase::Mode::kReadOnly);
+  const auto images = db.images();
+  const fb::RowMatrixXf a = as_floats(db.descriptors(images[0].image_id));
+  const fb::RowMatrixXf b = as_floats(db.descriptors(images[1].image_id));
+  const fb::MatchList got = db.read_matches(images[0].image_id, images[1].image_id);
+  EXPECT_EQ(got, reference_matches(a, b, 0.7));
+  EXPECT_NE(got, reference_matches(a, b, 1.0));  // what the model's name alone gave
+
+  // A damaged value is refused by name rather than matched with other tests.
+  fbtest::exec_sql(db_,
+                   "UPDATE featurebooster_state SET value = '{\"max_ratio\": 2}' "
+                   "WHERE key = 'match'");
+  const auto bad = colmap_boost("match --database_path " + db_ + " --verify 0");
+  EXPECT_NE(bad.status, 0);
+  EXPECT_TRUE(fbtest::contains(bad.output, "featurebooster_state holds match")) << bad.output;
+}
+
 TEST_P(Colmap, PairsListMatchesOnlyThosePairs) {
   const std::string list = dir_ + "/pairs.txt";
   std::ofstream(list) << "view1.png view3.png\n\nview2.png view4.png\n";

@@ -70,6 +70,7 @@ def test_database_verbs_equal_colmap_boost(model, boat_database, colmap_boost):
 
     # The same pairs from fb.match on the boosted rows with the registry's defaults.
     booster = fb.Booster.load(model)
+    assert summary["state"]["match"] == booster.config["match"]
     rows = [i[3] for i in read_images(python).values()]
     if not booster.config["binary"]:
         rows = [r.view(np.float32) for r in rows]

@@ -51,6 +51,15 @@ int parse_state_width(const std::string& path, const std::string& text) {
   return value;
 }
 
+MatchDefaults parse_state_match(const std::string& path, const std::string& text) {
+  try {
+    return match_defaults_from_json(nlohmann::json::parse(text));
+  } catch (const std::exception& e) {
+    throw Error(path + ": featurebooster_state holds match '" + text + "' (" + e.what() +
+                "); the table is damaged (restore from a backup, or run `colmap_boost restore`)");
+  }
+}
+
 // One prepared statement; errors name the database and the SQL.
 class Statement {
  public:
@@ -311,6 +320,7 @@ DescriptorState ColmapDatabase::descriptor_state() const {
     if (key == "descriptor_kind") state.kind = s.text(1);
     if (key == "model") state.model = s.text(1);
     if (key == "width") state.width = parse_state_width(path_, s.text(1));
+    if (key == "match") state.match = parse_state_match(path_, s.text(1));
   }
   if (state.kind != "sift_uint8" && state.kind != "float32" && state.kind != "binary") {
     throw Error(path_ + ": featurebooster_state holds descriptor kind '" + state.kind +
@@ -336,9 +346,10 @@ void ColmapDatabase::set_descriptor_state(const DescriptorState& state) {
       connection_->db, path_,
       "CREATE TABLE IF NOT EXISTS featurebooster_state (key TEXT PRIMARY KEY NOT NULL, value TEXT "
       "NOT NULL)");
-  const std::pair<const char*, std::string> rows[] = {{"descriptor_kind", state.kind},
-                                                      {"model", state.model},
-                                                      {"width", std::to_string(state.width)}};
+  std::vector<std::pair<const char*, std::string>> rows = {{"descriptor_kind", state.kind},
+                                                           {"model", state.model},
+                                                           {"width", std::to_string(state.width)}};
+  if (state.match) rows.emplace_back("match", match_defaults_to_json(*state.match).dump());
   for (const auto& [key, value] : rows) {
     Statement s(connection_->db, path_,
                 "INSERT OR REPLACE INTO featurebooster_state (key, value) VALUES (?, ?)");

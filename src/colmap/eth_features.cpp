@@ -234,7 +234,7 @@ EthTransferSummary import_eth_features(const std::string& database_path, const s
     s.num_keypoints += static_cast<std::size_t>(keypoints[i].rows());
   }
   if (s.descriptor_kind != "sift_uint8") {
-    db.set_descriptor_state({s.descriptor_kind, "imported", width});
+    db.set_descriptor_state({s.descriptor_kind, "imported", width, std::nullopt});
   }
   transaction.commit();
   s.num_images = images.size();

@@ -475,10 +475,10 @@ DescriptorState common_state(const std::vector<ImageFeatures>& images) {
     }
     binary = binary && !f.sift && all_zero_or_one(f.floats);
   }
-  if (first == nullptr || first->sift) return {"sift_uint8", "", 128};
+  if (first == nullptr || first->sift) return {"sift_uint8", "", 128, std::nullopt};
   const auto width = static_cast<int>(first->floats.cols());
-  if (binary && width % 8 == 0) return {"binary", "imported", width};
-  return {"float32", "imported", width};
+  if (binary && width % 8 == 0) return {"binary", "imported", width, std::nullopt};
+  return {"float32", "imported", width, std::nullopt};
 }
 
 DescriptorBlob to_blob(const ImageFeatures& f, const DescriptorState& state) {

@@ -127,7 +127,7 @@ void boost_in_place(const std::string& path, const BoostDatabaseOptions& o, cons
     }
     if (o.progress) o.progress(std::min(images.size(), start + batch), images.size());
   }
-  summary.state = {c.binary ? "binary" : "float32", c.name, c.output_dim};
+  summary.state = {c.binary ? "binary" : "float32", c.name, c.output_dim, c.match};
   db.set_descriptor_state(summary.state);
   transaction.commit();
 }
@@ -218,7 +218,9 @@ MatchableDescriptors decode_descriptors(const DescriptorBlob& blob, const Descri
 }
 
 MatchOptions default_match_options(const DescriptorState& state, const std::string& raw_feature) {
-  const MatchDefaults defaults = state.model.empty() ? registry_feature_match(raw_feature)
+  // Databases boosted before the state kept `match` fall back to the registry by name.
+  const MatchDefaults defaults = state.match           ? *state.match
+                                 : state.model.empty() ? registry_feature_match(raw_feature)
                                  : is_registry_model(state.model)
                                      ? registry_model(state.model).match
                                      : MatchDefaults{};

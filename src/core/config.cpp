@@ -321,10 +321,7 @@ nlohmann::json ModelConfig::to_json() const {
   j["geometry"] = enum_name(kGeometries, geometry);
   j["descriptor_input"] = enum_name(kDescriptorInputs, descriptor_input);
   j["opencv_size_divisor"] = opencv_size_divisor;
-  json m = json::object();
-  if (match.max_ratio) m["max_ratio"] = *match.max_ratio;
-  if (match.max_distance) m["max_distance"] = *match.max_distance;
-  j["match"] = m;
+  j["match"] = match_defaults_to_json(match);
   j["reduced_precision"] = reduced_precision;
   return j;
 }
@@ -364,6 +361,15 @@ ModelConfig registry_model(const std::string& name) {
   c.check();
   return c;
 }
+
+nlohmann::json match_defaults_to_json(const MatchDefaults& m) {
+  json j = json::object();
+  if (m.max_ratio) j["max_ratio"] = *m.max_ratio;
+  if (m.max_distance) j["max_distance"] = *m.max_distance;
+  return j;
+}
+
+MatchDefaults match_defaults_from_json(const nlohmann::json& j) { return parse_match(j); }
 
 MatchDefaults registry_feature_match(const std::string& feature) {
   return parse_match(feature_entry(feature).at("match"));

@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "featurebooster/core/config.hpp"
 #include "featurebooster/core/matcher.hpp"
 #include "featurebooster/core/types.hpp"
 
@@ -58,6 +59,9 @@ struct DescriptorState {
   std::string kind = "sift_uint8";  // "sift_uint8" (COLMAP's own), "float32" or "binary"
   std::string model;                // the booster's name, empty for raw SIFT
   int width = 128;                  // floats per descriptor, or bits
+  // The booster's own match defaults, stored by `boost`: a model that is not in the registry
+  // keeps its ratio or distance test. Unset where colmap_boost 0.1.0 boosted, and for imports.
+  std::optional<MatchDefaults> match;
 };
 
 // A small typed layer over a COLMAP SQLite database. Works on the schemas of COLMAP 3.8 to 4.1

@@ -51,7 +51,8 @@ std::size_t restore_database(const std::string& database_path);
 MatchableDescriptors decode_descriptors(const DescriptorBlob& blob, const DescriptorState& state,
                                         const std::string& raw_feature,
                                         const std::string& image = "");
-// The default ratio / distance test for what the database holds (registry data).
+// The default ratio / distance test for what the database holds: the booster's own, stored
+// by `boost`; for raw SIFT and older databases, the registry's.
 MatchOptions default_match_options(const DescriptorState& state, const std::string& raw_feature);
 
 // What to match and how: the options `match` and its sharded form share.
@@ -59,8 +60,8 @@ struct MatchPairsOptions {
   std::string database_path;
   std::string match_type = "exhaustive";  // or "pairs"
   std::string match_list_path;            // "pairs": lines "NAME1 NAME2"
-  std::optional<double> max_ratio;        // unset: the registry default; >= 1: no ratio test
-  std::optional<double> max_distance;     // unset: the registry default; < 0: no distance test
+  std::optional<double> max_ratio;        // unset: the booster's default; >= 1: no ratio test
+  std::optional<double> max_distance;     // unset: the booster's default; < 0: no distance test
   bool cross_check = true;
   MatchOptions::Product float_product = MatchOptions::Product::kExact;  // see MatchOptions
   std::string raw_feature = "sift";  // for databases that hold COLMAP's own SIFT

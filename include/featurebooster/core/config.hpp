@@ -58,6 +58,10 @@ bool is_registry_model(const std::string& name);
 ModelConfig registry_model(const std::string& name);  // throws for an unknown name
 // Match defaults of a raw feature ("sift", "rootsift", "orb", ...).
 MatchDefaults registry_feature_match(const std::string& feature);
+// Match defaults as JSON ({"max_ratio": 0.85}; a test that is off has no key) and back; reading
+// refuses unknown keys and values out of range.
+nlohmann::json match_defaults_to_json(const MatchDefaults& m);
+MatchDefaults match_defaults_from_json(const nlohmann::json& j);
 // A registry name or a path to a user JSON configuration.
 ModelConfig resolve_config(const std::string& name_or_json_path);
 
