@@ -115,6 +115,14 @@ if(rc EQUAL 0 OR NOT out MATCHES "was made with .*use another --workspace_path")
   message(FATAL_ERROR "another seed on a cached work folder: expected a clear error, got (${rc}) ${out}")
 endif()
 
+# Nor other warps: they are recorded with the cache when they are not the defaults.
+execute_process(COMMAND ${TRAIN} ${common} --workspace_path ${WORK_DIR}/a --steps 1 --shading 0.5
+                        --output_path ${WORK_DIR}/f.safetensors
+                RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE out)
+if(rc EQUAL 0 OR NOT out MATCHES "this run asks for .*\"shading\":0.5.*use another --workspace_path")
+  message(FATAL_ERROR "other warps on a cached work folder: expected a clear error, got (${rc}) ${out}")
+endif()
+
 # SIFT adds its COLMAP database to the cache: another feature count must not reuse it.
 find_program(COLMAP colmap)
 if(COLMAP)

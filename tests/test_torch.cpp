@@ -128,6 +128,30 @@ TEST(TrainingData, LabelsFollowTheReprojectionError) {
   EXPECT_EQ(fb::homography_labels(first, second, identity, 3.0, 3.0), no_band);
 }
 
+// With every other change off, shading scales a flat grey view by a smooth gain: darker and
+// lighter regions, no jumps, and the same warp as without it.
+TEST(TrainingData, ShadingIsASmoothGainAcrossTheView) {
+  const cv::Mat grey(600, 600, CV_8U, cv::Scalar(128));
+  fb::PairSampling plain;
+  plain.photometric = 0.0;
+  fb::PairSampling shaded = plain;
+  shaded.shading = 0.6;
+  std::mt19937 a(3), b(3);
+  const fb::WarpedPair p = fb::make_warped_pair(grey, plain, a);
+  const fb::WarpedPair q = fb::make_warped_pair(grey, shaded, b);
+  EXPECT_EQ(p.homography, q.homography);
+  EXPECT_EQ(cv::countNonZero(p.first != 128), 0);
+  double lo = 0, hi = 0;
+  cv::minMaxLoc(q.first, &lo, &hi);
+  EXPECT_LT(lo, 110);
+  EXPECT_GT(hi, 140);
+  cv::Mat step;
+  const int w = q.first.cols;
+  cv::absdiff(q.first.colRange(1, w), q.first.colRange(0, w - 1), step);
+  cv::minMaxLoc(step, nullptr, &hi);
+  EXPECT_LE(hi, 12);
+}
+
 TEST(FastAp, UnmatchedPenaltyPushesKeypointsWithoutCorrespondence) {
   const torch::Tensor d = torch::tensor({{0.1, 0.4, 0.9}, {0.2, 0.7, 0.6}}, torch::kFloat64);
   const torch::Tensor labels = torch::tensor({{1, 0, 0}, {0, 0, 0}});

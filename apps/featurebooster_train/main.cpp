@@ -101,6 +101,22 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--max_num_features", o.max_num_features, "Features per image")
       ->capture_default_str();
+  // The training warps: a number in a range each, its default shown.
+  const auto warp_option = [&app](const char* name, double& value, double max, const char* help) {
+    app.add_option(name, value, help)->capture_default_str()->check(CLI::Range(0.0, max));
+  };
+  warp_option("--warp_scale_range", o.warps.scale_range, 0.9,
+              "Training warps scale by 1 +- this (validation's keep the default)");
+  warp_option("--warp_rotation_deg", o.warps.max_rotation_deg, 180.0,
+              "Training warps rotate by up to this many degrees");
+  warp_option("--warp_perspective", o.warps.perspective, 0.005,
+              "Training warps' projective part (per pixel)");
+  warp_option("--photometric", o.warps.photometric, 3.0,
+              "Strength of each training view's contrast, brightness, gamma, blur and noise "
+              "change (0: none)");
+  warp_option("--shading", o.warps.shading, 1.0,
+              "Strength of light that varies across each training view: a smooth gain and soft "
+              "shadows (0: none)");
   app.add_option("--validation_fraction", o.validation_fraction, "Images held out")
       ->capture_default_str();
   app.add_option("--validate_every", o.validate_every, "Steps between validations and checkpoints")
@@ -186,8 +202,9 @@ int main(int argc, char** argv) {
   // The bundle holds the data: the options that make data would be ignored, so they are refused.
   for (const char* makes_data :
        {"--image_path", "--pairs_per_image", "--max_num_features", "--validation_fraction",
-        "--validation_sequences_path", "--validation_sequences", "--write_sequences_path",
-        "--write_sequences", "--multiview_path", "--multiview_holdout",
+        "--warp_scale_range", "--warp_rotation_deg", "--warp_perspective", "--photometric",
+        "--shading", "--validation_sequences_path", "--validation_sequences",
+        "--write_sequences_path", "--write_sequences", "--multiview_path", "--multiview_holdout",
         "--multiview_validation_path", "--multiview_scale", "--rendered_scenes",
         "--rendered_views"})
     bundle->excludes(app.get_option(makes_data));

@@ -99,6 +99,7 @@ TrainingData training_data(const TrainOptions& o, const fb::ModelConfig& c) {
                       {"validation_images", held_out},
                       {"seed", o.seed},
                       {"pairs_per_image", o.pairs_per_image},
+                      {"warps", warp_settings(o.warps)},
                       {"max_num_features", o.max_num_features},
                       {"validation_sequences", o.validation_sequences},
                       {"positive_px", o.positive_px},

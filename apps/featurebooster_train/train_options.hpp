@@ -5,6 +5,7 @@
 
 #include "fastap.hpp"
 #include "multiview_pairs.hpp"
+#include "training_data.hpp"
 
 namespace featurebooster::train {
 
@@ -15,6 +16,7 @@ struct TrainOptions {
   int validate_every = 200, num_threads = 0;
   int bins = 10;         // FastAP histogram bins (the paper's 10)
   int stop_at_step = 0;  // 0: run to --steps
+  PairSampling warps;    // the training pairs' homographies and light; validation's are default
   double lr = 1e-3, lambda = 10.0, validation_fraction = 0.1;
   double positive_px = 3.0;     // the paper's: a reprojection error below this is a positive
   double negative_px = 15.0;    // the paper's: errors between the two are ignored

@@ -25,8 +25,12 @@ namespace {
 // so it is refused. ORB reads the same images; SIFT adds its database and feature count.
 constexpr const char* kCacheRecord = "made_with.json";
 
-void check_or_record_images(const fs::path& dir, int pairs_per_image, unsigned seed) {
-  const nlohmann::json want = {{"seed", seed}, {"pairs_per_image", pairs_per_image}};
+// Caches made with the default warps (and by older trainers) record none.
+void check_or_record_images(const fs::path& dir, int pairs_per_image, unsigned seed,
+                            const fb::PairSampling& warps) {
+  nlohmann::json want = {{"seed", seed}, {"pairs_per_image", pairs_per_image}};
+  if (warp_settings(warps) != warp_settings(fb::PairSampling{}))
+    want["warps"] = warp_settings(warps);
   const fs::path record = dir / kCacheRecord;
   if (fs::exists(record)) {
     nlohmann::json had = nlohmann::json::parse(std::ifstream(record));
@@ -60,6 +64,14 @@ void check_or_record_sift_features(const fs::path& dir, int max_num_features, bo
 
 }  // namespace
 
+nlohmann::json warp_settings(const fb::PairSampling& s) {
+  return {{"scale_range", s.scale_range},
+          {"max_rotation_deg", s.max_rotation_deg},
+          {"perspective", s.perspective},
+          {"photometric", s.photometric},
+          {"shading", s.shading}};
+}
+
 void refuse_cache_made_otherwise(const fs::path& dir, const nlohmann::json& had,
                                  const nlohmann::json& want) {
   if (had == want) return;
@@ -72,7 +84,8 @@ std::vector<Pair> prepare_homography_pairs(const std::vector<fs::path>& images, 
                                            const std::string& tag, const TrainOptions& o,
                                            const fb::ModelConfig& c) {
   const fs::path dir = fs::path(o.workspace_path) / ("data-" + tag);
-  check_or_record_images(dir, pairs_per_image, o.seed);
+  const fb::PairSampling warps = tag == "train" ? o.warps : fb::PairSampling{};
+  check_or_record_images(dir, pairs_per_image, o.seed, warps);
   std::mt19937 rng(o.seed + (tag == "val" ? 7919U : 0U));
   std::vector<std::pair<std::string, Eigen::Matrix3d>> made;
   for (const auto& path : images) {
@@ -80,7 +93,7 @@ std::vector<Pair> prepare_homography_pairs(const std::vector<fs::path>& images, 
     if (image.empty()) throw fb::Error("cannot read training image '" + path.string() + "'");
     for (int k = 0; k < pairs_per_image; ++k) {
       const std::string stem = path.stem().string() + "_" + std::to_string(k);
-      const fb::WarpedPair p = fb::make_warped_pair(image, fb::PairSampling{}, rng);
+      const fb::WarpedPair p = fb::make_warped_pair(image, warps, rng);
       if (!fs::exists(dir / (stem + "_b.png"))) {
         cv::imwrite((dir / (stem + "_a.png")).string(), p.first);
         cv::imwrite((dir / (stem + "_b.png")).string(), p.second);

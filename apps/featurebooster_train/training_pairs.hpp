@@ -15,6 +15,8 @@ namespace featurebooster::train {
 // A cache folder made with settings `had` is refused (naming both) unless they are `want`.
 void refuse_cache_made_otherwise(const std::filesystem::path& dir, const nlohmann::json& had,
                                  const nlohmann::json& want);
+// The training warps' settings, as caches and bundles record them.
+nlohmann::json warp_settings(const PairSampling& s);
 // The training images and the held-out tenth (by seed), recorded in WORK/split.json.
 std::pair<std::vector<std::filesystem::path>, std::vector<std::filesystem::path>> split_images(
     const TrainOptions& o);

@@ -10,7 +10,38 @@
 namespace featurebooster {
 namespace {
 
-cv::Mat photometric_change(const cv::Mat& image, double strength, std::mt19937& rng) {
+// Light that changes across the image (clouds, another time of day): a smooth gain of 4 x 4
+// random log-gains within +-strength, and half the time a soft-edged shadow on one side of a
+// random line, darker by up to `strength` (at most 0.8).
+cv::Mat shading_field(cv::Size size, double strength, std::mt19937& rng) {
+  std::uniform_real_distribution<double> unit(-1.0, 1.0);
+  cv::Mat coarse(4, 4, CV_32F);
+  for (int y = 0; y < 4; ++y) {
+    for (int x = 0; x < 4; ++x) coarse.at<float>(y, x) = static_cast<float>(strength * unit(rng));
+  }
+  cv::Mat gain;
+  cv::resize(coarse, gain, size, 0, 0, cv::INTER_CUBIC);
+  cv::exp(gain, gain);
+  if (unit(rng) > 0.0) {
+    const double angle = 3.14159265358979323846 * unit(rng);
+    const double offset = 0.3 * unit(rng) * std::min(size.width, size.height);
+    const double softness = 4.0 + 20.0 * (unit(rng) + 1.0);
+    const double depth = std::min(0.8, strength * (0.5 + 0.25 * (unit(rng) + 1.0)));
+    const double nx = std::cos(angle), ny = std::sin(angle);
+    for (int y = 0; y < size.height; ++y) {
+      auto* row = gain.ptr<float>(y);
+      for (int x = 0; x < size.width; ++x) {
+        const double d = nx * (x - size.width / 2.0) + ny * (y - size.height / 2.0) - offset;
+        const double inside = 1.0 / (1.0 + std::exp(d / softness));
+        row[x] *= static_cast<float>(1.0 - depth * inside);
+      }
+    }
+  }
+  return gain;
+}
+
+cv::Mat photometric_change(const cv::Mat& image, double strength, double shading,
+                           std::mt19937& rng) {
   std::uniform_real_distribution<double> unit(-1.0, 1.0);
   cv::Mat f;
   image.convertTo(f, CV_32F, 1.0 / 255.0);
@@ -21,6 +52,10 @@ cv::Mat photometric_change(const cv::Mat& image, double strength, std::mt19937& 
   cv::max(f, 0.0, f);
   cv::min(f, 1.0, f);
   cv::pow(f, gamma, f);
+  if (shading > 0.0) {
+    f = f.mul(shading_field(f.size(), shading, rng));
+    cv::min(f, 1.0, f);
+  }
   if (strength > 0 && unit(rng) > 0.0)
     cv::GaussianBlur(f, f, cv::Size(0, 0), 0.5 + 0.7 * (unit(rng) + 1.0));
   cv::Mat noise(f.size(), CV_32F);
@@ -70,8 +105,8 @@ WarpedPair make_warped_pair(const cv::Mat& image, const PairSampling& s, std::mt
   WarpedPair p;
   p.first = random_crop(image, s.crop, rng);
   p.homography = random_homography(s, rng);
-  p.second = photometric_change(warp(p.first, p.homography), s.photometric, rng);
-  p.first = photometric_change(p.first, s.photometric, rng);
+  p.second = photometric_change(warp(p.first, p.homography), s.photometric, s.shading, rng);
+  p.first = photometric_change(p.first, s.photometric, s.shading, rng);
   return p;
 }
 
@@ -79,10 +114,11 @@ WarpedSequence make_warped_sequence(const cv::Mat& image, int targets, const Pai
                                     std::mt19937& rng) {
   WarpedSequence q;
   const cv::Mat crop = random_crop(image, s.crop, rng);
-  q.reference = photometric_change(crop, s.photometric, rng);
+  q.reference = photometric_change(crop, s.photometric, s.shading, rng);
   for (int k = 0; k < targets; ++k) {
     q.homographies.push_back(random_homography(s, rng));
-    q.targets.push_back(photometric_change(warp(crop, q.homographies.back()), s.photometric, rng));
+    q.targets.push_back(
+        photometric_change(warp(crop, q.homographies.back()), s.photometric, s.shading, rng));
   }
   return q;
 }

@@ -21,6 +21,7 @@ struct PairSampling {
   double scale_range = 0.3;     // scale in [1 - r, 1 + r]
   double perspective = 0.0008;  // magnitude of the projective row
   double photometric = 1.0;     // 0: no brightness, contrast, gamma, noise, blur changes
+  double shading = 0.0;         // > 0: light that varies across the image, see shading_field()
 };
 WarpedPair make_warped_pair(const cv::Mat& image, const PairSampling& sampling, std::mt19937& rng);
 
