@@ -183,4 +183,10 @@ if(Python3_Interpreter_FOUND)
             ${CMAKE_CURRENT_SOURCE_DIR}/python/test_hloc_h5.py)
   set_tests_properties(Python.HlocFiles PROPERTIES ENVIRONMENT
     "${FEATUREBOOSTER_TEST_ENVIRONMENT};PYTHONDONTWRITEBYTECODE=1;FEATUREBOOSTER_COLMAP_BOOST=$<TARGET_FILE:colmap_boost>")
+  # scripts/scene_from_colmap.py on a real reconstruction of examples/scene (skipped without colmap).
+  add_test(NAME Python.SceneFromColmap
+    COMMAND ${Python3_EXECUTABLE} -m pytest -q -p no:cacheprovider
+            ${CMAKE_CURRENT_SOURCE_DIR}/python/test_scene_from_colmap.py)
+  set_tests_properties(Python.SceneFromColmap PROPERTIES ENVIRONMENT
+    "${FEATUREBOOSTER_TEST_ENVIRONMENT};PYTHONDONTWRITEBYTECODE=1;FEATUREBOOSTER_COLMAP_BOOST=$<TARGET_FILE:colmap_boost>")
 endif()
