@@ -396,8 +396,9 @@ TEST(WarmStart, OrbStartsWithItsOwnBits) {
   EXPECT_EQ(fb::pack_signs(booster.boost(g, d)), fb::pack_signs(d));
 }
 
-// Every trunk tensor is the float model's; final_proj = R W and its bias R b for unit rows R, so
-// the start's bits are the signs of the float model's descriptors projected by R.
+// Every trunk tensor is the float model's; final_proj = R W and its bias R b for R two blocks of
+// orthonormal rows, so the start's bits are the signs of the float model's descriptors projected by
+// R.
 TEST(WarmStart, BinaryStartIsASignProjectionOfAFloatModel) {
   const fb::ModelConfig f = fb::registry_model("SIFT+Boost-F");
   const fb::ModelConfig b = fb::registry_model("SIFT+Boost-B");
@@ -413,6 +414,12 @@ TEST(WarmStart, BinaryStartIsASignProjectionOfAFloatModel) {
   const fb::RowMatrixXf r = matrix(t.at("final_proj.weight")) * w.inverse();
   ASSERT_EQ(r.rows(), 256);
   EXPECT_LE((r.rowwise().norm().array() - 1.0F).abs().maxCoeff(), 1e-3F);
+  for (const Eigen::Index first : {0, 128}) {  // two blocks of orthonormal rows
+    const fb::RowMatrixXf block = r.middleRows(first, 128);
+    EXPECT_LE(
+        (block * block.transpose() - fb::RowMatrixXf::Identity(128, 128)).cwiseAbs().maxCoeff(),
+        1e-2F);
+  }
   const Eigen::Map<const Eigen::VectorXf> bias(float_tensors.at("final_proj.bias").data.data(),
                                                128);
   const Eigen::Map<const Eigen::VectorXf> projected(t.at("final_proj.bias").data.data(), 256);

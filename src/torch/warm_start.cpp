@@ -1,6 +1,7 @@
 #include "warm_start.hpp"
 
 #include <Eigen/Eigenvalues>
+#include <Eigen/QR>
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -52,14 +53,23 @@ void encode_sum_along(TensorMap& t, std::size_t hidden_layers, const Eigen::Vect
   last.col(1) = -carrier;
 }
 
-// rows x cols, each row a unit vector of Gaussian direction: sign(R y) is an LSH of y's angle.
+// rows x cols unit rows for sign random projections: sign(R y) is an LSH of y's angle. The rows
+// come in blocks of up to `cols` orthonormal ones (Gaussian directions made orthogonal): within a
+// block no two bits measure the same direction, which lowers the variance of the Hamming
+// distance's angle estimate against independent rows.
 RowMatrixXf random_unit_rows(Eigen::Index rows, Eigen::Index cols, unsigned seed) {
   std::mt19937 rng(seed + 1U);
   std::normal_distribution<float> gauss(0.0F, 1.0F);
   RowMatrixXf random(rows, cols);
-  for (Eigen::Index r = 0; r < rows; ++r) {
-    for (Eigen::Index c = 0; c < cols; ++c) random(r, c) = gauss(rng);
-    random.row(r).normalize();
+  for (Eigen::Index first = 0; first < rows; first += cols) {
+    const Eigen::Index block = std::min(cols, rows - first);
+    Eigen::MatrixXd g(cols, block);
+    for (Eigen::Index c = 0; c < block; ++c) {
+      for (Eigen::Index r = 0; r < cols; ++r) g(r, c) = gauss(rng);
+    }
+    const Eigen::HouseholderQR<Eigen::MatrixXd> qr(g);
+    const Eigen::MatrixXd q = qr.householderQ() * Eigen::MatrixXd::Identity(cols, block);
+    random.middleRows(first, block) = q.transpose().cast<float>();
   }
   return random;
 }

@@ -21,8 +21,9 @@ namespace featurebooster {
 // Bit inputs (ORB, entries +-1) keep their signs through centring, so they skip the carrier.
 //
 // final_proj is that identity-like map when the output keeps the descriptor's width (float
-// SIFT: the raw SIFT; ORB: its own bits after tanh), otherwise random unit-length rows applied
-// after it (SIFT to 256 bits: sign random projections, an LSH of the cosine). Earlier layers
+// SIFT: the raw SIFT; ORB: its own bits after tanh), otherwise random unit rows, in blocks of
+// orthonormal ones, applied after it (SIFT to 256 bits: sign random projections, an LSH of the
+// cosine). Earlier layers
 // keep random_weights(seed).
 //
 // RawMapping::kSquareRoot starts instead from the descriptor's elementwise square root (for SIFT,
