@@ -582,13 +582,15 @@ TEST_P(ColmapScene, ABoostedDatabaseIsMatchedVerifiedMappedAndRestoredByteExact)
 }
 
 // COLMAP 4's global mapper, after view_graph_calibrator (the scene's images carry no focal
-// length); older binaries refuse it before the workspace is touched.
+// length); older binaries refuse it before the workspace is touched. The five views come from
+// one camera: with five unknown focal lengths instead of one, the calibrator's estimate varies
+// with the verifier's threads and about one run in twelve loses an image to rotation averaging.
 TEST_P(ColmapScene, GlobalMapperRegistersEveryImageOrIsRefusedBeforeColmap4) {
   const std::string w = dir_ + "/global";
-  const auto r = colmap_boost("pipeline --image_path " FEATUREBOOSTER_SOURCE_DIR
-                              "/examples/scene --workspace_path " +
-                              w + " --model SIFT+Boost-F --mapper global --num_threads 2" +
-                              " --colmap_path " + GetParam().path);
+  const auto r = colmap_boost(
+      "pipeline --image_path " FEATUREBOOSTER_SOURCE_DIR "/examples/scene --workspace_path " + w +
+      " --model SIFT+Boost-F --mapper global --num_threads 2" +
+      " --feature_extractor_args '--ImageReader.single_camera 1' --colmap_path " + GetParam().path);
   if (!fbtest::colmap_dialect_of(GetParam().path).has_global_mapper()) {
     EXPECT_NE(r.status, 0);
     EXPECT_TRUE(fbtest::contains(r.output, "--mapper global runs COLMAP 4's global_mapper"));
