@@ -95,6 +95,39 @@ foreach(bad "bogus;--init is raw, sqrt or random"
   endif()
 endforeach()
 
+# Relaxed signs (--sign_sharpness_start) resume exactly too: the sharpness follows the step. A
+# float configuration has no signs to relax and is refused before any data is made.
+set(relaxed --init_path ${WORK_DIR}/a.safetensors --sign_sharpness_start 0.5 --sign_sharpness_end 8)
+train(g 4 ${relaxed})
+if(NOT trained MATCHES "sign sharpness")
+  message(FATAL_ERROR "a relaxed-signs run does not log its sharpness")
+endif()
+train(h 4 ${relaxed} --stop_at_step 2)
+train(h 4 ${relaxed} --resume)
+file(SHA256 ${WORK_DIR}/g.safetensors want)
+file(SHA256 ${WORK_DIR}/h.safetensors got)
+file(SHA256 ${WORK_DIR}/a.safetensors start)
+if(NOT want STREQUAL got OR want STREQUAL start)
+  message(FATAL_ERROR "relaxed signs: the resumed run differs from the whole one, or nothing trained")
+endif()
+# `common` less one option and its value, for runs that give that option another value.
+function(common_without option result)
+  list(FIND common ${option} at)
+  math(EXPR value_at "${at} + 1")
+  set(kept ${common})
+  list(REMOVE_AT kept ${at} ${value_at})
+  set(${result} ${kept} PARENT_SCOPE)
+endfunction()
+common_without(--model_config as_float)
+execute_process(COMMAND ${TRAIN} ${as_float} --workspace_path ${WORK_DIR}/rf --steps 1
+                        --output_path ${WORK_DIR}/rf.safetensors --model_config SIFT+Boost-F
+                        --sign_sharpness_start 1
+                RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE out)
+if(rc EQUAL 0 OR NOT out MATCHES "--sign_sharpness_start needs a binary configuration"
+   OR EXISTS ${WORK_DIR}/rf)
+  message(FATAL_ERROR "--sign_sharpness_start on a float model: expected a clear error, got (${rc}) ${out}")
+endif()
+
 # Switches take nothing, or 0, 1, true, false; 7 is refused before anything runs.
 execute_process(COMMAND ${TRAIN} ${common} --workspace_path ${WORK_DIR}/sw --steps 1
                         --output_path ${WORK_DIR}/sw.safetensors --symmetric=7
@@ -104,10 +137,7 @@ if(rc EQUAL 0 OR NOT out MATCHES "--symmetric: 7 not in" OR EXISTS ${WORK_DIR}/s
 endif()
 
 # A work folder's cached warps belong to their seed: another seed must not reuse them.
-list(FIND common --seed at)
-math(EXPR value_at "${at} + 1")
-set(reseeded ${common})
-list(REMOVE_AT reseeded ${at} ${value_at})
+common_without(--seed reseeded)
 execute_process(COMMAND ${TRAIN} ${reseeded} --workspace_path ${WORK_DIR}/a --steps 1 --seed 6
                         --output_path ${WORK_DIR}/f.safetensors
                 RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE out)

@@ -51,6 +51,16 @@ TEST(TorchModel, PublishedConfigurationsEqualTheNativeEngine) {
   expect_torch_equals_native(mha);
 }
 
+TEST(TorchModel, ProjectionIsTheOutputBeforeTheLastActivation) {
+  const fb::ModelConfig c = fb::registry_model("ORB+Boost-B");
+  fb::TorchBooster model(c);
+  model->import_tensors(fb::random_weights(c, 3));
+  const torch::Tensor g = to_torch(fbtest::gaussian_matrix(50, c.keypoint_dim, 1, 0.5F));
+  const torch::Tensor d = to_torch(fbtest::gaussian_matrix(50, c.descriptor_dim, 2, 0.2F));
+  torch::NoGradGuard no_grad;
+  EXPECT_TRUE(torch::allclose(torch::tanh(model->projection(g, d)), model->forward(g, d)));
+}
+
 TEST(TorchModel, ParameterNamesAreTheAuthorsStateDict) {
   fb::TorchBooster model(fb::registry_model("SIFT+Boost-F"));
   const fb::TensorMap exported = model->export_tensors();
@@ -236,6 +246,28 @@ TEST(FastAp, ExpectedHammingIsWhatSignRandomProjectionsGive) {
           .to(torch::kFloat64);
   const torch::Tensor measured = differ.sum(-1) / 1000.0;
   EXPECT_LT((measured - expected).abs().max().item<double>(), 1.5);
+}
+
+TEST(FastAp, AnnealedSignsGoFromTheFloatDistanceToTheHammingDistance) {
+  torch::manual_seed(8);
+  const torch::Tensor za = torch::randn({5, 64}, torch::kFloat64);
+  const torch::Tensor zb = za + 0.7 * torch::randn({5, 64}, torch::kFloat64);
+  // Sharp: the Hamming distance of the signs, as the straight-through forward pass gives.
+  EXPECT_TRUE(torch::allclose(fb::annealed_binary_distances(za, zb, 1e7),
+                              fb::binary_distances(torch::tanh(za), torch::tanh(zb)), 0.0, 1e-6));
+  // Soft: the float distance of the unit projections, on the bits' scale (64 / 4).
+  const auto unit = [](const torch::Tensor& m) {
+    return torch::nn::functional::normalize(m,
+                                            torch::nn::functional::NormalizeFuncOptions().dim(1));
+  };
+  EXPECT_TRUE(torch::allclose(fb::annealed_binary_distances(za, zb, 1e-4),
+                              16.0 * fb::float_distances(unit(za), unit(zb)), 0.0, 1e-4));
+  // A projection's scale does not change it (the sharpness is relative to each row's rms).
+  EXPECT_TRUE(torch::allclose(fb::annealed_binary_distances(3.0 * za, zb, 2.0),
+                              fb::annealed_binary_distances(za, zb, 2.0), 0.0, 1e-9));
+  const torch::Tensor z = za.clone().requires_grad_(true);
+  fb::annealed_binary_distances(z, zb, 2.0).sum().backward();
+  EXPECT_GT(z.grad().abs().sum().item<double>(), 0.0);
 }
 
 TEST(FastAp, HistogramsAreTheTriangularKernels) {

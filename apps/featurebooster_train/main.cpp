@@ -146,6 +146,16 @@ int main(int argc, char** argv) {
   add_switch(&app, "--train_only_projection", o.projection_only,
              "Freeze everything but the final projection (e.g. to learn a binary model's "
              "hash of a trained float trunk)");
+  app.add_option("--sign_sharpness_start", o.sign_sharpness_start,
+                 "Binary configurations: train on signs relaxed to tanh(s * z / rms(z)), s rising "
+                 "geometrically from this to --sign_sharpness_end over the steps, instead of "
+                 "straight-through signs (0: off)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--sign_sharpness_end", o.sign_sharpness_end,
+                 "The relaxed signs' sharpness at the last step (default: the start's)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   add_renamed_option(&app, "--write_sequences_path", "--write_sequences", o.sequences_path,
                      "Write the held-out images as HPatches sequences here and exit", false);
   add_renamed_option(&app, "--validation_sequences_path", "--validation_sequences",

@@ -31,6 +31,9 @@ struct TrainOptions {
   unsigned seed = 0;
   bool resume = false;
   bool projection_only = false;  // only final_proj learns
+  // > 0: a binary model trains on annealed_binary_distances(), the sharpness rising
+  // geometrically from the start to the end over the steps; 0: straight-through signs
+  double sign_sharpness_start = 0.0, sign_sharpness_end = 0.0;
   // raw / sqrt: raw_descriptor_start() of the descriptor / its square root; random:
   // random_weights(); a .safetensors path: fine-tune it, or
   // for a binary configuration a float model of the same trunk (binary_start_from_float())

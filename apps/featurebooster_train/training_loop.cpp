@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <featurebooster/core/error.hpp>
 #include <featurebooster/core/weights.hpp>
 #include <featurebooster/eval/evaluation.hpp>
@@ -54,6 +55,15 @@ double learning_rate(const TrainOptions& o, int step) {
   return o.lr * 0.5 * (1.0 + std::cos(3.14159265358979323846 * std::min(1.0, progress)));
 }
 
+// The relaxed signs' sharpness at `step` (0: straight-through signs); it depends on the step
+// alone, so that a resumed run anneals as a whole one.
+double sign_sharpness(const TrainOptions& o, int step) {
+  if (o.sign_sharpness_start <= 0.0) return 0.0;
+  const double end = o.sign_sharpness_end > 0.0 ? o.sign_sharpness_end : o.sign_sharpness_start;
+  const double progress = static_cast<double>(step) / std::max(1, o.steps - 1);
+  return o.sign_sharpness_start * std::pow(end / o.sign_sharpness_start, std::min(1.0, progress));
+}
+
 }  // namespace
 
 void train(const TrainOptions& o) {
@@ -76,6 +86,10 @@ void train(const TrainOptions& o) {
                                                              : fb::resolve_config(o.model_config);
   if (c.feature != "sift" && c.feature != "orb")
     throw fb::Error("the trainer extracts sift or orb; '" + c.name + "' needs " + c.feature);
+  if (o.sign_sharpness_start > 0.0 && !c.binary) {
+    throw fb::Error("--sign_sharpness_start needs a binary configuration; '" + c.name +
+                    "' is float");
+  }
   const torch::Device device = training_device(o.device);
   TrainingData data = training_data(o, c);
   const std::vector<Pair>& train_pairs = data.train;
@@ -190,9 +204,14 @@ void train(const TrainOptions& o) {
             fb::pair_fastap(distances(p.first.descriptors, p.second.descriptors, input_binary),
                             labels, input_range, o.bins, o.symmetric);
       }
-      const torch::Tensor a = model->forward(p.first.geometry, p.first.descriptors);
-      const torch::Tensor bb = model->forward(p.second.geometry, p.second.descriptors);
-      const torch::Tensor d = distances(a, bb, binary);
+      const double sharpness = sign_sharpness(o, step);
+      const torch::Tensor d =
+          sharpness > 0.0
+              ? fb::annealed_binary_distances(
+                    model->projection(p.first.geometry, p.first.descriptors),
+                    model->projection(p.second.geometry, p.second.descriptors), sharpness)
+              : distances(model->forward(p.first.geometry, p.first.descriptors),
+                          model->forward(p.second.geometry, p.second.descriptors), binary);
       const auto boosted = fb::pair_fastap(d, labels, output_range, o.bins, o.symmetric);
       torch::Tensor loss = fb::booster_loss(boosted, original, o.lambda, o.boost_term);
       if (o.unmatched_weight > 0.0) {
@@ -233,7 +252,10 @@ void train(const TrainOptions& o) {
       const double seconds =
           std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       std::cerr << "train: step " << done << " / " << o.steps << "  loss " << step_loss << "  lr "
-                << learning_rate(o, step) << "  gradient norm (largest) " << largest_norm << "  "
+                << learning_rate(o, step);
+      if (sign_sharpness(o, step) > 0.0)
+        std::cerr << "  sign sharpness " << sign_sharpness(o, step);
+      std::cerr << "  gradient norm (largest) " << largest_norm << "  "
                 << (done - start) * o.batch_size / seconds << " pairs/s\n";
       largest_norm = 0.0;
     }

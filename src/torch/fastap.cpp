@@ -142,6 +142,17 @@ torch::Tensor binary_distances(const torch::Tensor& a, const torch::Tensor& b) {
          2.0;
 }
 
+torch::Tensor annealed_binary_distances(const torch::Tensor& za, const torch::Tensor& zb,
+                                        double sharpness) {
+  namespace F = torch::nn::functional;
+  const auto relaxed_signs = [sharpness](const torch::Tensor& z) {
+    const torch::Tensor rms = z.square().mean(1, /*keepdim=*/true).sqrt().clamp_min(1e-12);
+    return F::normalize(torch::tanh(z * (sharpness / rms)), F::NormalizeFuncOptions().dim(1));
+  };
+  return float_distances(relaxed_signs(za), relaxed_signs(zb)) *
+         (static_cast<double>(za.size(1)) / 4.0);
+}
+
 torch::Tensor booster_loss(const FastApResult& boosted, const FastApResult& original, double lambda,
                            BoostTerm term) {
   const torch::Tensor valid = boosted.valid & original.valid;

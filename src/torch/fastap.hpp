@@ -64,6 +64,12 @@ torch::Tensor float_distances(const torch::Tensor& a, const torch::Tensor& b);
 // Binary descriptors from tanh outputs: signs in the forward pass, the tanh gradient in the
 // backward pass (straight-through); (D - a.b) / 2, in [0, D].
 torch::Tensor binary_distances(const torch::Tensor& a, const torch::Tensor& b);
+// A binary model's distances relaxed by `sharpness` (continuation, as in HashNet): with
+// t = tanh(sharpness * z / rms(z)) per row of the projections za, zb, D/4 * (2 - 2 cos(ta, tb)).
+// Near 0 this is the float distance of z on the bits' scale; as it grows, t tends to sign(z)
+// and the distance to the Hamming distance, without straight-through's blind gradient.
+torch::Tensor annealed_binary_distances(const torch::Tensor& za, const torch::Tensor& zb,
+                                        double sharpness);
 
 // The paper's loss: mean (1 - AP(boosted)) + lambda * mean(max(0, AP(original) / AP(boosted) - 1))
 // over the valid queries: boosting must not do worse than the original descriptor. kPair

@@ -84,8 +84,8 @@ torch::Tensor TorchBoosterImpl::attend(std::size_t l, const torch::Tensor& x) {
   return t.attn_norm->forward(t.proj->forward(mixed) + x);
 }
 
-torch::Tensor TorchBoosterImpl::forward(const torch::Tensor& geometry,
-                                        const torch::Tensor& descriptors) {
+torch::Tensor TorchBoosterImpl::projection(const torch::Tensor& geometry,
+                                           const torch::Tensor& descriptors) {
   torch::Tensor x = descriptors;
   if (denc_) x = x + denc_->forward(descriptors);
   x = x + kenc_->forward(geometry);
@@ -96,7 +96,12 @@ torch::Tensor TorchBoosterImpl::forward(const torch::Tensor& geometry,
       x = layers_[l].ffn_norm->forward(layers_[l].ffn->forward(x) + x);
     }
   }
-  torch::Tensor y = final_proj_->forward(x);
+  return final_proj_->forward(x);
+}
+
+torch::Tensor TorchBoosterImpl::forward(const torch::Tensor& geometry,
+                                        const torch::Tensor& descriptors) {
+  torch::Tensor y = projection(geometry, descriptors);
   switch (config_.last_activation) {
     case Activation::kNone:
       break;

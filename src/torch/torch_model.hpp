@@ -15,6 +15,9 @@ class TorchBoosterImpl : public torch::nn::Module {
   // geometry N x keypoint_dim, descriptors N x descriptor_dim -> N x output_dim (after the
   // last activation and L2 normalisation; binarisation is left to the loss).
   torch::Tensor forward(const torch::Tensor& geometry, const torch::Tensor& descriptors);
+  // The final projection's output, before the last activation and L2 normalisation: what a
+  // binary model's signs are taken of (see annealed_binary_distances()).
+  torch::Tensor projection(const torch::Tensor& geometry, const torch::Tensor& descriptors);
 
   const ModelConfig& config() const { return config_; }
   TensorMap export_tensors() const;               // float32, for save_model()
