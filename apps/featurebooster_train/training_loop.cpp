@@ -184,6 +184,7 @@ void train(const TrainOptions& o) {
       static_cast<torch::optim::AdamWOptions&>(group.options()).lr(learning_rate(o, step));
     // The pairs of a step depend only on (seed, step): a resumed run sees what a whole one would.
     std::mt19937 pick(o.seed * 1000003U + static_cast<unsigned>(step));
+    const double sharpness = sign_sharpness(o, step);
     optimiser.zero_grad();
     double step_loss = 0.0;
     for (int b = 0; b < o.batch_size; ++b) {
@@ -204,7 +205,6 @@ void train(const TrainOptions& o) {
             fb::pair_fastap(distances(p.first.descriptors, p.second.descriptors, input_binary),
                             labels, input_range, o.bins, o.symmetric);
       }
-      const double sharpness = sign_sharpness(o, step);
       const torch::Tensor d =
           sharpness > 0.0
               ? fb::annealed_binary_distances(
@@ -253,8 +253,7 @@ void train(const TrainOptions& o) {
           std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       std::cerr << "train: step " << done << " / " << o.steps << "  loss " << step_loss << "  lr "
                 << learning_rate(o, step);
-      if (sign_sharpness(o, step) > 0.0)
-        std::cerr << "  sign sharpness " << sign_sharpness(o, step);
+      if (sharpness > 0.0) std::cerr << "  sign sharpness " << sharpness;
       std::cerr << "  gradient norm (largest) " << largest_norm << "  "
                 << (done - start) * o.batch_size / seconds << " pairs/s\n";
       largest_norm = 0.0;
