@@ -52,7 +52,8 @@ void expect_boosted_like_direct_call(const std::string& db_path,
     const fb::DescriptorBlob got = db.descriptors(im.image_id);
     if (booster.config().binary) {
       const fb::RowMatrixXu8 want = booster.boost_binary(g, d);
-      ASSERT_EQ(got.cols, 32);
+      ASSERT_EQ(got.cols, booster.config().output_dim / 8);
+      ASSERT_EQ(got.cols, want.cols());
       EXPECT_EQ(0, std::memcmp(got.data.data(), want.data(), got.data.size()));
     } else {
       const fb::RowMatrixXf want = booster.boost(g, d);
@@ -99,7 +100,8 @@ class Colmap : public ::testing::TestWithParam<fbtest::ColmapBinary> {
 }  // namespace
 
 TEST_P(Colmap, BoostWritesWhatTheLibraryComputesAndRestoreBringsBackTheBytes) {
-  for (const std::string& base : {std::string("SIFT+Boost-F"), std::string("SIFT+Boost-B")}) {
+  // SIFT+Boost-B512: 64-byte rows, the widest binary descriptor the registry has.
+  for (const std::string base : {"SIFT+Boost-F", "SIFT+Boost-B", "SIFT+Boost-B512"}) {
     SCOPED_TRACE(base);
     const std::string model = fbtest::self_made_sift_model(dir_, base);
     const auto r = colmap_boost("boost --database_path " + db_ + " --model " + model);

@@ -25,6 +25,7 @@ TEST(Registry, PublishedTableIsReproduced) {
       {"ORB+Boost-B", 4, {32, 64, 128, 256}, 256, {512, 256}, 4, tanh, false, 256, true},
       {"SIFT+Boost-F", 4, {32, 64, 128, 128}, 128, {256, 128}, 4, none, true, 128, false},
       {"SIFT+Boost-B", 4, {32, 64, 128, 128}, 128, {256, 128}, 4, tanh, false, 256, true},
+      {"SIFT+Boost-B512", 4, {32, 64, 128, 128}, 128, {256, 128}, 4, tanh, false, 512, true},
       {"SuperPoint+Boost-F", 3, {32, 64, 128, 256}, 256, {256, 256}, 9, none, true, 256, false},
       {"SuperPoint+Boost-B", 3, {32, 64, 128, 256}, 256, {256, 256}, 9, tanh, false, 256, true},
       {"ALIKE+Boost-F", 3, {32, 64, 128, 128}, 128, {256, 128}, 9, none, true, 128, false},

@@ -22,7 +22,7 @@ def random_inputs(booster, n, seed=0):
 
 
 def test_registry_models_load_with_their_configuration():
-    for name in ("SIFT+Boost-F", "SIFT+Boost-B", "ORB+Boost-B"):
+    for name in ("SIFT+Boost-F", "SIFT+Boost-B", "SIFT+Boost-B512", "ORB+Boost-B"):
         booster = fb.Booster.load(name)
         assert booster.config["name"] == name
         assert booster.engine.startswith("fast")
