@@ -101,6 +101,34 @@ TEST(Booster, OpenCvOrbOverloadFollowsTheOrbRecipe) {
   EXPECT_THROW(b.boost(kps, cv::Mat(19, 32, CV_8U), cv::Size(320, 240)), fb::Error);
 }
 
+TEST(Booster, AppendedInputBitsFollowTheNetworksBits) {
+  const fb::ModelConfig c = small("ORB+Boost-B");
+  fb::ModelConfig appended = c;
+  appended.append_input_bits = true;
+  appended.output_dim = c.output_dim + c.descriptor_dim;
+  const fb::TensorMap w = fb::random_weights(c, 4);  // the same tensors serve both
+  std::vector<cv::KeyPoint> kps;
+  cv::Mat desc(40, 32, CV_8U);
+  cv::randu(desc, 0, 256);
+  for (float i = 0; i < 40; ++i) kps.emplace_back(7.0F * i, 5.0F * i, 31.0F + i, 9.0F * i);
+  const cv::Mat network_bits = fb::Booster::from_tensors(c, w).boost(kps, desc, cv::Size(320, 240));
+  for (const bool fast : {true, false}) {
+    fb::EngineOptions engine;
+    engine.backend = fast ? fb::Backend::kFast : fb::Backend::kReference;
+    const cv::Mat out =
+        fb::Booster::from_tensors(appended, w, engine).boost(kps, desc, cv::Size(320, 240));
+    ASSERT_EQ(out.cols, 64);
+    ASSERT_EQ(out.rows, 40);
+    // Bytes 0-31: the network's bits; 32-63: ORB's own, unchanged.
+    EXPECT_EQ(cv::norm(out.colRange(0, 32), network_bits, cv::NORM_INF), 0.0) << fast;
+    EXPECT_EQ(cv::norm(out.colRange(32, 64), desc, cv::NORM_INF), 0.0) << fast;
+  }
+  EXPECT_EQ(fb::Booster::from_tensors(appended, w)
+                .boost(fb::RowMatrixXf(0, 4), fb::RowMatrixXf(0, 256))
+                .cols(),
+            512);
+}
+
 TEST(Booster, OpenCvSiftOverloadAcceptsUint8AndFloat) {
   const fb::ModelConfig c = small("SIFT+Boost-F");
   const fb::Booster b = fb::Booster::from_tensors(c, fb::random_weights(c, 2));

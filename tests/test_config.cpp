@@ -23,6 +23,8 @@ TEST(Registry, PublishedTableIsReproduced) {
   const fb::Activation none = fb::Activation::kNone;
   const std::vector<Row> table = {
       {"ORB+Boost-B", 4, {32, 64, 128, 256}, 256, {512, 256}, 4, tanh, false, 256, true},
+      // The project's: ORB+Boost-B's network, then ORB's own 256 bits.
+      {"ORB+Boost-B512", 4, {32, 64, 128, 256}, 256, {512, 256}, 4, tanh, false, 512, true},
       {"SIFT+Boost-F", 4, {32, 64, 128, 128}, 128, {256, 128}, 4, none, true, 128, false},
       {"SIFT+Boost-B", 4, {32, 64, 128, 128}, 128, {256, 128}, 4, tanh, false, 256, true},
       {"SIFT+Boost-B512", 4, {32, 64, 128, 128}, 128, {256, 128}, 4, tanh, false, 512, true},
@@ -45,6 +47,7 @@ TEST(Registry, PublishedTableIsReproduced) {
     EXPECT_EQ(c.output_dim, r.output);
     EXPECT_EQ(c.binary, r.binary);
     EXPECT_EQ(c.attention, fb::Attention::kAFT);
+    EXPECT_EQ(c.append_input_bits, std::string(r.name) == "ORB+Boost-B512");
   }
 }
 
@@ -118,6 +121,17 @@ TEST(Config, InconsistentFieldsAreNamed) {
       error_of(R"({"base": "SIFT+Boost-F", "descriptor_dim": "wide"})").find("descriptor_dim"),
       std::string::npos);
   EXPECT_NE(error_of("[1, 2]").find("JSON object"), std::string::npos);
+  // Appended input bits: only bits after bits, and the network keeps a width of its own.
+  EXPECT_NE(error_of(R"({"base": "SIFT+Boost-B", "append_input_bits": true, "output_dim": 384})")
+                .find("binary input and output"),
+            std::string::npos);
+  EXPECT_NE(error_of(R"({"base": "ORB+Boost-B", "append_input_bits": true})").find("exceed"),
+            std::string::npos);
+  const fb::ModelConfig appended = fb::ModelConfig::from_json(
+      nlohmann::json::parse(R"({"base": "ORB+Boost-B", "append_input_bits": true,
+                                "output_dim": 512})"));
+  EXPECT_EQ(appended.network_output_dim(), 256);
+  EXPECT_EQ(fb::ModelConfig::from_json(appended.to_json()).to_json(), appended.to_json());
   EXPECT_NE(
       error_of(R"({"base": "SIFT+Boost-F", "attentional_layers": 4.5})").find("must be an integer"),
       std::string::npos);

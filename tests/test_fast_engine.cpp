@@ -45,7 +45,7 @@ std::vector<fast::Isa> isas() {
 
 fb::RowMatrixXf run_fast(const fast::FastNetwork& f, const fb::ModelConfig& c, const Inputs& in,
                          int threads) {
-  fb::RowMatrixXf out(in.descriptors.rows(), c.output_dim);
+  fb::RowMatrixXf out(in.descriptors.rows(), c.network_output_dim());
   f.forward(in.geometry.data(), in.descriptors.data(), static_cast<int>(in.descriptors.rows()),
             out.data(), threads);
   return out;

@@ -43,12 +43,33 @@ void expect_torch_equals_native(const fb::ModelConfig& c) {
 
 TEST(TorchModel, PublishedConfigurationsEqualTheNativeEngine) {
   torch::set_num_threads(2);
-  for (const char* name : {"SIFT+Boost-F", "SIFT+Boost-B", "ORB+Boost-B"})
+  for (const char* name : {"SIFT+Boost-F", "SIFT+Boost-B", "ORB+Boost-B", "ORB+Boost-B512"})
     expect_torch_equals_native(fb::registry_model(name));
   fb::ModelConfig mha = fb::registry_model("SIFT+Boost-F");
   mha.attention = fb::Attention::kMultiHead;
   mha.attentional_layers = 2;
   expect_torch_equals_native(mha);
+}
+
+TEST(TorchModel, RelaxedHammingAddsTheAppendedInputBits) {
+  fb::ModelConfig c = fb::registry_model("ORB+Boost-B512");
+  c.attentional_layers = 1;
+  fb::TorchBooster model(c);
+  model->import_tensors(fb::random_weights(c, 6));
+  const torch::Tensor g1 = to_torch(fbtest::gaussian_matrix(30, 4, 1, 0.5F));
+  const torch::Tensor g2 = to_torch(fbtest::gaussian_matrix(20, 4, 2, 0.5F));
+  const torch::Tensor d1 = torch::sign(to_torch(fbtest::gaussian_matrix(30, 256, 3, 1.0F)));
+  const torch::Tensor d2 = torch::sign(to_torch(fbtest::gaussian_matrix(20, 256, 4, 1.0F)));
+  torch::NoGradGuard no_grad;
+  // Sharp signs: the Hamming distance of forward()'s 512 bits, the network's and the input's.
+  const torch::Tensor hamming =
+      fb::binary_distances(model->forward(g1, d1), model->forward(g2, d2));
+  EXPECT_TRUE(torch::allclose(fb::relaxed_hamming(model, g1, d1, g2, d2, 1e7), hamming, 0.0, 1e-3));
+  // The input's part is exact at any sharpness: the relaxed network distances plus it.
+  const torch::Tensor soft = fb::relaxed_hamming(model, g1, d1, g2, d2, 0.5);
+  const torch::Tensor network =
+      fb::annealed_binary_distances(model->projection(g1, d1), model->projection(g2, d2), 0.5);
+  EXPECT_TRUE(torch::allclose(soft - network, fb::binary_distances(d1, d2), 0.0, 1e-3));
 }
 
 TEST(TorchModel, ProjectionIsTheOutputBeforeTheLastActivation) {

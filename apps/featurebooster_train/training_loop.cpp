@@ -207,9 +207,8 @@ void train(const TrainOptions& o) {
       }
       const torch::Tensor d =
           sharpness > 0.0
-              ? fb::annealed_binary_distances(
-                    model->projection(p.first.geometry, p.first.descriptors),
-                    model->projection(p.second.geometry, p.second.descriptors), sharpness)
+              ? fb::relaxed_hamming(model, p.first.geometry, p.first.descriptors, p.second.geometry,
+                                    p.second.descriptors, sharpness)
               : distances(model->forward(p.first.geometry, p.first.descriptors),
                           model->forward(p.second.geometry, p.second.descriptors), binary);
       const auto boosted = fb::pair_fastap(d, labels, output_range, o.bins, o.symmetric);

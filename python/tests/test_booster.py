@@ -22,7 +22,8 @@ def random_inputs(booster, n, seed=0):
 
 
 def test_registry_models_load_with_their_configuration():
-    for name in ("SIFT+Boost-F", "SIFT+Boost-B", "SIFT+Boost-B512", "ORB+Boost-B"):
+    for name in ("SIFT+Boost-F", "SIFT+Boost-B", "SIFT+Boost-B512", "ORB+Boost-B",
+                 "ORB+Boost-B512"):
         booster = fb.Booster.load(name)
         assert booster.config["name"] == name
         assert booster.engine.startswith("fast")
@@ -75,6 +76,19 @@ def test_opencv_keypoints_boost_exactly_as_boost_image_does(tmp_path, colmap_boo
     columns = columns.reshape(written[0], written[1]).astype(np.uint8)
     assert bits.shape == (len(keypoints), 32)
     np.testing.assert_array_equal(np.unpackbits(bits, axis=1, bitorder="little"), columns)
+
+
+def test_orb_boost_b512_keeps_orbs_own_bytes_after_its_networks():
+    cv2 = pytest.importorskip("cv2")
+    image = cv2.imread(str(SOURCE_DIR / "examples" / "scene" / "view1.png"), cv2.IMREAD_GRAYSCALE)
+    keypoints, descriptors = cv2.ORB_create(1000, 1.2, 8).detectAndCompute(image, None)
+    size = (image.shape[1], image.shape[0])
+    wide = fb.Booster.load("ORB+Boost-B512").boost_keypoints(keypoints, descriptors, size)
+    assert wide.shape == (len(keypoints), 64) and wide.dtype == np.uint8
+    np.testing.assert_array_equal(wide[:, 32:], descriptors)
+    # Its network is ORB+Boost-B's configuration with its own weights: other bits than those.
+    narrow = fb.Booster.load("ORB+Boost-B").boost_keypoints(keypoints, descriptors, size)
+    assert (wide[:, :32] != narrow).any()
 
 
 def test_no_keypoints_give_no_rows():

@@ -187,11 +187,17 @@ RowMatrixXf Booster::boost(const RowMatrixXf& geometry, const RowMatrixXf& descr
   check_finite(descriptors, "descriptor values");
   RowMatrixXf out;
   if (fast_) {
-    out.resize(descriptors.rows(), config_.output_dim);
+    out.resize(descriptors.rows(), config_.network_output_dim());
     fast_->forward(geometry.data(), descriptors.data(), static_cast<int>(descriptors.rows()),
                    out.data(), detail::resolve_threads(engine_.num_threads));
   } else {
     out = network_->forward(geometry, descriptors);
+  }
+  if (config_.append_input_bits) {
+    // The input is +-1 per bit, so pack_signs() gives the extractor's bytes back unchanged.
+    RowMatrixXf joined(out.rows(), config_.output_dim);
+    joined << out, descriptors;
+    out = std::move(joined);
   }
   // Every other entry point (raw buffers, binary, OpenCV) returns through here.
   check_finite_output(out, model);

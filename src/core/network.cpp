@@ -161,7 +161,7 @@ ShapeList Network::parameter_shapes(const ModelConfig& c) {
     add_mlp(s, p + ".ffn.mlp", {d, 2 * d, d});
     add_norm(s, p + ".ffn.layer_norm", d);
   }
-  add_linear(s, "final_proj", d, c.output_dim);
+  add_linear(s, "final_proj", d, c.network_output_dim());
   add_norm(s, "layer_norm", d);
   return s;
 }
@@ -188,7 +188,7 @@ Network::Network(const ModelConfig& config, const TensorMap& tensors) : config_(
     t.ffn_norm = b.norm(p + ".ffn.layer_norm", d, eps);
     layers_.push_back(std::move(t));
   }
-  final_proj_ = b.linear("final_proj", d, config_.output_dim);
+  final_proj_ = b.linear("final_proj", d, config_.network_output_dim());
   input_norm_ = b.norm("layer_norm", d, eps);
   b.check_all_used();
 }
@@ -229,7 +229,7 @@ RowMatrixXf Network::attend(const TransformerLayer& t, const RowMatrixXf& x) con
 
 RowMatrixXf Network::forward(const RowMatrixXf& geometry, const RowMatrixXf& descriptors) const {
   const Eigen::Index n = descriptors.rows();
-  if (n == 0) return RowMatrixXf(0, config_.output_dim);
+  if (n == 0) return RowMatrixXf(0, config_.network_output_dim());
   // Self-boosting: residual descriptor MLP plus the geometry embedding.
   RowMatrixXf x = descriptors;
   if (!descriptor_encoder_.layers.empty()) x += descriptor_encoder_.apply(descriptors);

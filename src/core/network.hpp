@@ -16,7 +16,8 @@ class Network {
   // Throws Error naming any missing, unexpected or wrongly shaped tensor.
   Network(const ModelConfig& config, const TensorMap& tensors);
 
-  // geometry N x keypoint_dim, descriptors N x descriptor_dim -> N x output_dim.
+  // geometry N x keypoint_dim, descriptors N x descriptor_dim -> N x network_output_dim() (the
+  // appended input bits, if any, are the Booster's).
   RowMatrixXf forward(const RowMatrixXf& geometry, const RowMatrixXf& descriptors) const;
 
   // Names and shapes this configuration needs, in state_dict order.

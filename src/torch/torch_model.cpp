@@ -1,5 +1,6 @@
 #include "torch_model.hpp"
 
+#include "fastap.hpp"
 #include "featurebooster/core/error.hpp"
 
 namespace featurebooster {
@@ -55,7 +56,7 @@ TorchBoosterImpl::TorchBoosterImpl(const ModelConfig& config) : config_(config) 
     t.ffn_norm = ffn->register_module("layer_norm", layer_norm(d, eps));
     layers_.push_back(t);
   }
-  final_proj_ = register_module("final_proj", torch::nn::Linear(d, config_.output_dim));
+  final_proj_ = register_module("final_proj", torch::nn::Linear(d, config_.network_output_dim()));
   layer_norm_ = register_module("layer_norm", layer_norm(d, eps));
 }
 
@@ -118,6 +119,7 @@ torch::Tensor TorchBoosterImpl::forward(const torch::Tensor& geometry,
   if (config_.l2_normalization) {
     y = torch::nn::functional::normalize(y, torch::nn::functional::NormalizeFuncOptions().dim(1));
   }
+  if (config_.append_input_bits) y = torch::cat({y, descriptors}, 1);
   return y;
 }
 
@@ -158,6 +160,16 @@ std::vector<torch::Tensor> trainable_parameters(TorchBooster& model, bool projec
     if (trains) trained.push_back(p.value());
   }
   return trained;
+}
+
+torch::Tensor relaxed_hamming(TorchBooster& model, const torch::Tensor& geometry1,
+                              const torch::Tensor& descriptors1, const torch::Tensor& geometry2,
+                              const torch::Tensor& descriptors2, double sharpness) {
+  torch::Tensor d =
+      annealed_binary_distances(model->projection(geometry1, descriptors1),
+                                model->projection(geometry2, descriptors2), sharpness);
+  if (model->config().append_input_bits) d = d + binary_distances(descriptors1, descriptors2);
+  return d;
 }
 
 }  // namespace featurebooster

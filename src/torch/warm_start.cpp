@@ -276,9 +276,9 @@ TensorMap binary_start_from_float(const ModelConfig& binary, const ModelConfig& 
   }
   const Eigen::Map<const RowMatrixXf> weight(w.data.data(), w.shape[0], w.shape[1]);
   const Eigen::Map<const Eigen::VectorXf> bias(b.data.data(), w.shape[0]);
-  const RowMatrixXf random = random_unit_rows(binary.output_dim, w.shape[0], seed);
+  const RowMatrixXf random = random_unit_rows(binary.network_output_dim(), w.shape[0], seed);
   weight_of(t, "final_proj") = random * weight;
-  Eigen::Map<Eigen::VectorXf>(t.at("final_proj.bias").data.data(), binary.output_dim) =
+  Eigen::Map<Eigen::VectorXf>(t.at("final_proj.bias").data.data(), binary.network_output_dim()) =
       random * bias;
   return t;
 }

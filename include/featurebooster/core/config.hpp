@@ -35,6 +35,10 @@ struct ModelConfig {
   bool l2_normalization = true;
   int output_dim = 128;
   bool binary = false;  // output thresholded at 0 and packed LSB-first
+  // Binary in and out: the extractor's own bits follow the network's in the output, so that the
+  // Hamming distance adds theirs (ORB's pyramid duplicates of one corner stay apart where the
+  // network alone makes them alike). output_dim counts both.
+  bool append_input_bits = false;
   float layer_norm_eps = 1e-6F;
   GeometryInput geometry = GeometryInput::kXYScaleOrientation;
   DescriptorInput descriptor_input = DescriptorInput::kL2Normalized;
@@ -44,6 +48,8 @@ struct ModelConfig {
   // for the default weights (model cards); others are refused unless forced.
   std::vector<std::string> reduced_precision;
 
+  // The final projection's width: output_dim less the appended input bits.
+  int network_output_dim() const { return output_dim - (append_input_bits ? descriptor_dim : 0); }
   // Throws featurebooster::Error naming the first inconsistent field.
   void check() const;
   nlohmann::json to_json() const;

@@ -250,7 +250,7 @@ void FastNetwork::cross_boost(std::size_t layer, const PackedLinear& proj, const
 }
 
 void FastNetwork::finish(const float* x, int rows, float* out) const {
-  const int w = config_.output_dim;
+  const int w = config_.network_output_dim();
   const auto n = static_cast<std::size_t>(rows) * w;
   linear(isa_, final_proj_, x, rows, config_.descriptor_dim, out, w, Activation::kNone);
   switch (config_.last_activation) {
@@ -275,8 +275,9 @@ void FastNetwork::forward(const float* geometry, const float* descriptors, int n
   if (n <= 0) return;
   const int d = config_.descriptor_dim;
   const int tiles = (n + kTileRows - 1) / kTileRows;
-  std::size_t hidden = static_cast<std::size_t>(std::max(
-      {widest(keypoint_encoder_), widest(descriptor_encoder_), 2 * d, config_.output_dim}));
+  std::size_t hidden =
+      static_cast<std::size_t>(std::max({widest(keypoint_encoder_), widest(descriptor_encoder_),
+                                         2 * d, config_.network_output_dim()}));
   hidden *= kTileRows;
   const std::size_t dim = static_cast<std::size_t>(kTileRows) * d;
   // The image's activations, kept per calling thread between calls: fresh megabyte buffers
@@ -308,7 +309,8 @@ void FastNetwork::forward(const float* geometry, const float* descriptors, int n
                 pools.sum.data() + p, pools.acc.data() + p, s);
   };
   const auto finish_tile = [&](int r0, int rows) {
-    finish(rows_of(x, r0), rows, out + static_cast<std::ptrdiff_t>(r0) * config_.output_dim);
+    finish(rows_of(x, r0), rows,
+           out + static_cast<std::ptrdiff_t>(r0) * config_.network_output_dim());
   };
   run([&](int r0, int rows, Scratch& s) {
     self_boost(geometry + static_cast<std::ptrdiff_t>(r0) * config_.keypoint_dim,

@@ -26,7 +26,8 @@ class FastNetwork {
   // in float32 too (its rounding would land directly in the output).
   FastNetwork(const ModelConfig& config, const TensorMap& tensors, Precision precision, Isa isa);
 
-  // Row-major geometry n x keypoint_dim, descriptors n x descriptor_dim -> out n x output_dim.
+  // Row-major geometry n x keypoint_dim, descriptors n x descriptor_dim -> out n x
+  // network_output_dim() (the appended input bits, if any, are the Booster's).
   void forward(const float* geometry, const float* descriptors, int n, float* out,
                int threads) const;
 
