@@ -12,6 +12,11 @@ With --gt_path (ground-truth cameras: Strecha NAME.camera files or a COLMAP mode
 is also scored by `colmap_boost eval_sfm`: camera-centre error after a similarity alignment and
 pairwise rotation error.
 
+With --max_ratio 0.8,0.85,0.9 every method matches with each of those ratio tests instead of its
+own (the booster's registry default, SIFT's 0.8), in a workspace per ratio: the ratio moves the
+points more than most boosters do, so compare methods at one ratio. --plot_path draws points
+(and, with --gt_path, the centre error) against the ratio, a line per method (SVG).
+
 With --random_seeds 0,1,2 each method runs once per seed (`pipeline --random_seed`; with
 --num_threads 1 each run repeats exactly) and each cell gives the mean and the standard
 deviation over the seeds, so that a difference between methods can be set against the mapper's
@@ -19,6 +24,7 @@ own spread.
 """
 import argparse
 import json
+import math
 import os
 import shutil
 import statistics
@@ -27,6 +33,8 @@ import sys
 import time
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "scripts"))
 from option_names import add_renamed  # noqa: E402
+from plot_training_log import GAP, MARGIN_B, MARGIN_L, MARGIN_T, PANEL_H, PANEL_W, escape, \
+    panel, write_atomically  # noqa: E402
 
 # Registry names resolve to this checkout's models/ when the runs are not told otherwise (the
 # built binaries search only FEATUREBOOSTER_MODEL_PATH and the installed models).
@@ -43,6 +51,7 @@ COLUMNS = [  # (stats key, header, format)
     ("num_inlier_pairs", "inlier pairs", "{:d}"),
     ("num_inlier_matches", "inlier matches", "{:d}"),
 ]
+PALETTE = ("#555555", "#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2")
 GT_COLUMNS = [  # from `colmap_boost eval_sfm`, with --gt_path
     ("centre_rmse", "centre RMSE", "{:.4f}"),
     ("centre_max", "centre max", "{:.4f}"),
@@ -64,8 +73,10 @@ def evaluate_against_gt(args, method, workspace, stats):
     return stats
 
 
-def run_method(args, method, index, seed=None):
-    workspace = os.path.join(args.workspace_path, "%02d-%s" % (index, os.path.basename(method)))
+def run_method(args, method, index, seed=None, ratio=None):
+    root = args.workspace_path if ratio is None else os.path.join(args.workspace_path,
+                                                                  "ratio%g" % ratio)
+    workspace = os.path.join(root, "%02d-%s" % (index, os.path.basename(method)))
     if seed is not None:
         workspace += "-seed%d" % seed
     stats = os.path.join(workspace, "stats.json")
@@ -85,6 +96,8 @@ def run_method(args, method, index, seed=None):
             command += ["--mapper_args", args.mapper_args]
         if seed is not None:
             command += ["--random_seed", str(seed)]
+        if ratio is not None:
+            command += ["--max_ratio", "%g" % ratio]
         print("[%s] %s" % (method, " ".join(command)), file=sys.stderr)
         start = time.time()
         result = subprocess.run(command)
@@ -109,21 +122,66 @@ def cell(runs, key, fmt):
 
 
 def print_table(rows, out, columns):
-    """rows: (method, list of each seed's stats, or None where a run failed)."""
-    headers = ["method"] + [h for _, h, _ in columns]
+    """rows: (method, ratio or None, list of each seed's stats, or None where a run failed)."""
+    with_ratio = any(ratio is not None for _, ratio, _ in rows)
+    headers = ["method"] + (["ratio"] if with_ratio else []) + [h for _, h, _ in columns]
     cells = []
-    for method, runs in rows:
+    for method, ratio, runs in rows:
+        first = [method if runs is None else runs[0].get("method", method)]
+        if with_ratio:
+            first.append("%g" % ratio)
         if runs is None:
-            cells.append([method] + ["failed"] + [""] * (len(columns) - 1))
+            cells.append(first + ["failed"] + [""] * (len(columns) - 1))
         else:
-            cells.append([runs[0].get("method", method)] +
-                         [cell(runs, key, fmt) for key, _, fmt in columns])
+            cells.append(first + [cell(runs, key, fmt) for key, _, fmt in columns])
     widths = [max(len(r[i]) for r in cells + [headers]) for i in range(len(headers))]
     line = lambda r: "| " + " | ".join(c.ljust(w) for c, w in zip(r, widths)) + " |"
     print(line(headers), file=out)
     print("|" + "|".join("-" * (w + 2) for w in widths) + "|", file=out)
     for r in cells:
         print(line(r), file=out)
+
+
+def plot_ratios(rows, path, with_gt):
+    """Points (and the centre RMSE) against the ratio test, a line per method (the mean over
+    seeds); rows as print_table's."""
+    panels = [("sparse points", "num_sparse_points", "points")]
+    if with_gt:
+        panels.append(("camera-centre RMSE", "centre_rmse", "RMSE (ground-truth units)"))
+    series = {key: {} for _, key, _ in panels}
+    for method, ratio, runs in rows:
+        if runs is None:
+            continue
+        for _, key, _ in panels:
+            name = runs[0].get("method", method)
+            series[key].setdefault(name, {})[ratio] = statistics.mean(r[key] for r in runs)
+    names = list(series["num_sparse_points"])
+    ratios = sorted({ratio for _, ratio, _ in rows})
+    width = MARGIN_L + len(panels) * PANEL_W + (len(panels) - 1) * GAP + 30
+    height = MARGIN_T + PANEL_H + MARGIN_B + 16 * ((len(names) + 1) // 2) + 24
+    out = ['<svg xmlns="http://www.w3.org/2000/svg" width="%d" height="%d" '
+           'font-family="sans-serif">' % (width, height),
+           '<rect width="100%" height="100%" fill="white"/>',
+           '<text x="%d" y="18" font-size="16" font-weight="bold">SfM against the ratio test'
+           '</text>' % MARGIN_L, '<g transform="translate(0,24)">']
+    for k, (title, key, y_label) in enumerate(panels):
+        lines = [(escape(n), PALETTE[i % len(PALETTE)], series[key][n])
+                 for i, n in enumerate(names) if n in series[key]]
+        out += panel(MARGIN_L + k * (PANEL_W + GAP), title, lines, {}, y_label, ratios[-1],
+                     x_label="ratio test", min_x=ratios[0])
+    out.append("</g></svg>")
+    write_atomically(path, "\n".join(out) + "\n")
+
+
+def ratio_list(text):
+    """'0.8,0.9' -> [0.8, 0.9]: distinct ratios, each above 0 (1 or more: no ratio test)."""
+    try:
+        ratios = [float(t) for t in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError("ratios are numbers separated by commas, not %r" % text)
+    if not all(r > 0 and math.isfinite(r) for r in ratios) or len(set(ratios)) != len(ratios):
+        raise argparse.ArgumentTypeError("ratios must be distinct and above 0, not %r" % text)
+    return ratios
 
 
 def seed_list(text):
@@ -155,16 +213,24 @@ def main():
     p.add_argument("--random_seeds", type=seed_list, default=None, metavar="0,1,2",
                    help="run each method once per seed (pipeline --random_seed); cells give the "
                         "mean ± standard deviation")
+    p.add_argument("--max_ratio", type=ratio_list, default=None, metavar="0.8,0.9",
+                   help="run every method with each of these ratio tests (pipeline --max_ratio; "
+                        "default: each method's own; 1 switches it off)")
+    p.add_argument("--plot_path", help="with two or more --max_ratio values: an SVG of points "
+                                       "(and the centre RMSE) against the ratio")
     args = p.parse_args()
     if not os.path.isdir(os.path.join(args.dataset_path, "images")):
         p.error("%s has no images/ folder" % args.dataset_path)
     methods = args.methods or ["sift", "rootsift", "SIFT+Boost-F", "SIFT+Boost-B"]
     if args.gt_path and not os.path.isdir(args.gt_path):
         p.error("--gt_path %s is not a folder" % args.gt_path)
+    if args.plot_path and len(args.max_ratio or []) < 2:
+        p.error("--plot_path draws against the ratio: give --max_ratio two or more values")
     rows = []
-    for i, m in enumerate(methods):
-        runs = [run_method(args, m, i, seed) for seed in (args.random_seeds or [None])]
-        rows.append((m, None if None in runs else runs))
+    for ratio in args.max_ratio or [None]:
+        for i, m in enumerate(methods):
+            runs = [run_method(args, m, i, seed, ratio) for seed in (args.random_seeds or [None])]
+            rows.append((m, ratio, None if None in runs else runs))
     columns = COLUMNS + (GT_COLUMNS if args.gt_path else [])
     caption = ("\nMean ± standard deviation over seeds %s.\n" % ", ".join(map(str, args.random_seeds))
                if args.random_seeds and len(args.random_seeds) > 1 else "")
@@ -174,7 +240,10 @@ def main():
         with open(args.output_path, "w") as f:
             print_table(rows, f, columns)
             print(caption, end="", file=f)
-    return 0 if all(s is not None for _, s in rows) else 1
+    if args.plot_path:
+        plot_ratios(rows, args.plot_path, bool(args.gt_path))
+        print("wrote %s" % args.plot_path)
+    return 0 if all(s is not None for _, _, s in rows) else 1
 
 
 if __name__ == "__main__":

@@ -91,21 +91,22 @@ def label(value):
     return ("%.3f" % value).rstrip("0").rstrip(".") if value != int(value) else str(int(value))
 
 
-def panel(x0, title, series, baselines, y_label, max_step):
-    """SVG elements of one panel: series [(name, colour, {step: value})], dashed baselines."""
+def panel(x0, title, series, baselines, y_label, max_step, x_label="step", min_x=0):
+    """SVG elements of one panel: series [(name, colour, {x: value})], dashed baselines; x from
+    min_x to max_step (run_benchmark.py plots ratios with it)."""
     values = [v for _, _, points in series for v in points.values()] + list(baselines.values())
     y_ticks = nice_ticks(min(values), max(values))
-    x_ticks = nice_ticks(0, max_step)
-    y_lo, y_hi, x_hi = y_ticks[0], y_ticks[-1], x_ticks[-1]
+    x_ticks = nice_ticks(min_x, max_step)
+    y_lo, y_hi, x_lo, x_hi = y_ticks[0], y_ticks[-1], x_ticks[0], x_ticks[-1]
 
     def px(step, value):
-        return (x0 + PANEL_W * step / x_hi,
+        return (x0 + PANEL_W * (step - x_lo) / (x_hi - x_lo),
                 MARGIN_T + PANEL_H * (1 - (value - y_lo) / (y_hi - y_lo)))
 
     out = ['<text x="%.1f" y="%d" font-size="15" text-anchor="middle">%s</text>'
            % (x0 + PANEL_W / 2, MARGIN_T - 14, title)]
     for t in y_ticks:
-        _, y = px(0, t)
+        _, y = px(x_lo, t)
         out.append('<line x1="%.1f" y1="%.1f" x2="%.1f" y2="%.1f" stroke="#ddd"/>'
                    % (x0, y, x0 + PANEL_W, y))
         out.append('<text x="%.1f" y="%.1f" font-size="11" text-anchor="end">%s</text>'
@@ -116,8 +117,8 @@ def panel(x0, title, series, baselines, y_label, max_step):
                    % (x, MARGIN_T + PANEL_H + 16, label(t)))
     out.append('<rect x="%d" y="%d" width="%d" height="%d" fill="none" stroke="#444"/>'
                % (x0, MARGIN_T, PANEL_W, PANEL_H))
-    out.append('<text x="%.1f" y="%d" font-size="12" text-anchor="middle">step</text>'
-               % (x0 + PANEL_W / 2, MARGIN_T + PANEL_H + 34))
+    out.append('<text x="%.1f" y="%d" font-size="12" text-anchor="middle">%s</text>'
+               % (x0 + PANEL_W / 2, MARGIN_T + PANEL_H + 34, x_label))
     out.append('<text x="%d" y="%.1f" font-size="12" text-anchor="middle" '
                'transform="rotate(-90 %d %.1f)">%s</text>'
                % (x0 - 44, MARGIN_T + PANEL_H / 2, x0 - 44, MARGIN_T + PANEL_H / 2, y_label))
@@ -130,13 +131,13 @@ def panel(x0, title, series, baselines, y_label, max_step):
             out.extend('<circle cx="%.1f" cy="%.1f" r="3" fill="%s"/>' % (*px(s, points[s]), colour)
                        for s in steps)
         if name in baselines:
-            _, y = px(0, baselines[name])
+            _, y = px(x_lo, baselines[name])
             out.append('<line x1="%d" y1="%.1f" x2="%d" y2="%.1f" stroke="%s" '
                        'stroke-dasharray="6,4"/>' % (x0, y, x0 + PANEL_W, y, colour))
-        lx = x0 + k * 210
+        lx, ly = x0 + (k % 2) * 210, legend_y + (k // 2) * 16  # two names a row
         out.append('<line x1="%d" y1="%d" x2="%d" y2="%d" stroke="%s" stroke-width="2"/>'
-                   % (lx, legend_y, lx + 24, legend_y, colour))
-        out.append('<text x="%d" y="%d" font-size="12">%s</text>' % (lx + 30, legend_y + 4, name))
+                   % (lx, ly, lx + 24, ly, colour))
+        out.append('<text x="%d" y="%d" font-size="12">%s</text>' % (lx + 30, ly + 4, name))
     if baselines:
         out.append('<text x="%d" y="%d" font-size="11" fill="#555">dashed: the raw descriptors'
                    '</text>' % (x0, legend_y + 20))

@@ -189,7 +189,7 @@ if(Python3_Interpreter_FOUND)
             ${CMAKE_CURRENT_SOURCE_DIR}/python/test_scene_from_colmap.py)
   set_tests_properties(Python.SceneFromColmap PROPERTIES ENVIRONMENT
     "${FEATUREBOOSTER_TEST_ENVIRONMENT};PYTHONDONTWRITEBYTECODE=1;FEATUREBOOSTER_COLMAP_BOOST=$<TARGET_FILE:colmap_boost>")
-  # eth_sfm_scripts/run_benchmark.py --random_seeds on examples/scene (skipped without colmap).
+  # eth_sfm_scripts/run_benchmark.py --random_seeds and --max_ratio on examples/scene (skipped without colmap).
   add_test(NAME Python.RunBenchmark
     COMMAND ${Python3_EXECUTABLE} -m pytest -q -p no:cacheprovider
             ${CMAKE_CURRENT_SOURCE_DIR}/python/test_run_benchmark.py)

@@ -657,6 +657,43 @@ TEST(ColmapPipeline, ReconstructsTheBundledSceneWithSiftAndASelfMadeBooster) {
   }
 }
 
+// The ratio test is the method's own (SIFT 0.8, SIFT+Boost-F 0.85) unless --max_ratio is given,
+// and stats.json says which ran: a stricter test keeps fewer matches, 1 switches it off.
+TEST(ColmapPipeline, MatchesWithTheMethodsOwnRatioTestUnlessOneIsGiven) {
+  FB_REQUIRE_COLMAP();
+  const std::string dir = fbtest::temp_dir("pipeline_ratio");
+  const auto run = [&](const std::string& name, const std::string& args) {
+    const std::string w = dir + "/" + name;
+    const auto r = colmap_boost("pipeline --image_path " FEATUREBOOSTER_SOURCE_DIR
+                                "/examples/scene --workspace_path " +
+                                w + " --random_seed 0 --num_threads 1 " + args);
+    EXPECT_EQ(r.status, 0) << r.output;
+    return nlohmann::json::parse(std::ifstream(w + "/stats.json"));
+  };
+  const nlohmann::json sift = run("sift", "--model sift");
+  const nlohmann::json strict = run("strict", "--model sift --max_ratio 0.6");
+  const nlohmann::json off = run("off", "--model sift --max_ratio 1");
+  const nlohmann::json boosted = run("boosted", "--model SIFT+Boost-F");
+  EXPECT_DOUBLE_EQ(sift["max_ratio"].get<double>(), 0.8);
+  EXPECT_DOUBLE_EQ(strict["max_ratio"].get<double>(), 0.6);
+  EXPECT_TRUE(off["max_ratio"].is_null());
+  EXPECT_DOUBLE_EQ(boosted["max_ratio"].get<double>(), 0.85);
+  EXPECT_LT(strict["num_inlier_matches"].get<int>(), sift["num_inlier_matches"].get<int>());
+  EXPECT_GT(off["num_inlier_matches"].get<int>(), sift["num_inlier_matches"].get<int>());
+
+  for (const char* bad : {"0", "-0.5"}) {
+    const auto r = colmap_boost("pipeline --image_path " FEATUREBOOSTER_SOURCE_DIR
+                                "/examples/scene --workspace_path " +
+                                dir + "/bad --model sift --max_ratio " + bad);
+    EXPECT_NE(r.status, 0);
+    EXPECT_TRUE(fbtest::contains(r.output, "--max_ratio")) << r.output;
+    EXPECT_FALSE(fs::exists(dir + "/bad"));
+  }
+  const auto r = colmap_boost("match --database_path " + dir + "/sift/database.db --max_ratio 0");
+  EXPECT_NE(r.status, 0);
+  EXPECT_TRUE(fbtest::contains(r.output, "--max_ratio must be a number above 0")) << r.output;
+}
+
 TEST(ColmapPipeline, ReconstructsTheMultiviewSetsWithSiftAndTheOfficialBooster) {
   FB_REQUIRE_COLMAP();
   FB_REQUIRE_SHARED("data/dev-eval/multiview/st_pauls_cathedral");

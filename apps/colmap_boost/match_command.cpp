@@ -127,8 +127,8 @@ void add_match_command(CLI::App& app) {
       ->check(CLI::IsMember({"exhaustive", "pairs"}));
   cmd->add_option("--match_list_path", o->match_list_path,
                   "For --match_type pairs: lines of 'NAME1 NAME2'");
-  cmd->add_option("--max_ratio", *ratio,
-                  "Lowe's ratio test (default: the booster's own; 1 switches it off)");
+  add_max_ratio_option(cmd, *ratio,
+                       "Lowe's ratio test (default: the booster's own; 1 switches it off)");
   cmd->add_option(
       "--max_distance", *distance,
       "Distance test: Hamming bits or L2 (default: the model's; negative switches it off)");

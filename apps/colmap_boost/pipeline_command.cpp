@@ -4,6 +4,7 @@
 #include <fstream>
 #include <iomanip>
 #include <iostream>
+#include <optional>
 #include <regex>
 
 #include "cli_options.hpp"
@@ -31,7 +32,8 @@ struct PipelineOptions {
   std::string mapper = "incremental";  // or "global": COLMAP 4's global_mapper
   std::string mapper_args;
   int num_threads = 0;
-  int random_seed = -1;  // seeds verification and the mapper; -1: COLMAP's own
+  int random_seed = -1;             // seeds verification and the mapper; -1: COLMAP's own
+  std::optional<double> max_ratio;  // unset: the booster's (or SIFT's) own ratio test
   std::string backend = "fast";
   std::string colmap_path;
   bool overwrite = false;
@@ -179,6 +181,7 @@ void run_pipeline(const PipelineOptions& o) {
   m.match_list_path = o.match_list_path;
   m.raw_feature = raw ? o.model : "sift";
   m.num_threads = o.num_threads;
+  m.max_ratio = o.max_ratio;
   m.progress = progress_printer("match", "pairs");
   const MatchStepResult matched =
       run_match_step(m, true, colmap.log_path, o.colmap_path, o.random_seed);
@@ -200,6 +203,9 @@ void run_pipeline(const PipelineOptions& o) {
   best["num_inlier_pairs"] = matched.num_inlier_pairs;
   best["num_inlier_matches"] = matched.num_inlier_matches;
   best["method"] = method;
+  // The ratio test changes the points more than most boosters do: say which one ran.
+  const auto& ratio = matched.summary.options.max_ratio;
+  best["max_ratio"] = ratio ? nlohmann::json(*ratio) : nlohmann::json(nullptr);
   best["mapper"] = o.mapper;
   best["colmap_version"] = version;
 
@@ -244,6 +250,13 @@ void add_pipeline_command(CLI::App& app) {
   add_num_threads_option(cmd, o->num_threads);
   add_colmap_path_option(cmd, o->colmap_path);
   add_random_seed_option(cmd, o->random_seed);
+  auto ratio = std::make_shared<double>(0.0);
+  add_max_ratio_option(
+      cmd, *ratio,
+      "Lowe's ratio test for matching (default: the booster's own, SIFT's 0.8; 1 switches it off)");
   add_boolean_option(cmd, "--overwrite", o->overwrite, "Replace an earlier run in the workspace");
-  cmd->callback([o] { run_pipeline(*o); });
+  cmd->callback([o, cmd, ratio] {
+    if (cmd->count("--max_ratio") > 0) o->max_ratio = *ratio;
+    run_pipeline(*o);
+  });
 }

@@ -108,3 +108,19 @@ CLI::Option* add_random_seed_option(CLI::App* cmd, int& random_seed) {
       ->check(CLI::Range(-1, std::numeric_limits<int>::max()))
       ->capture_default_str();
 }
+
+CLI::Option* add_max_ratio_option(CLI::App* cmd, double& max_ratio,
+                                  const std::string& description) {
+  const CLI::Validator above_zero(
+      [](const std::string& text) -> std::string {
+        double value = 0.0;
+        const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), value);
+        if (ec != std::errc() || end != text.data() + text.size() || !(value > 0.0)) {
+          return "--max_ratio must be a number above 0 (1 switches the test off), not '" + text +
+                 "'";
+        }
+        return "";
+      },
+      "POSITIVE");
+  return cmd->add_option("--max_ratio", max_ratio, description)->check(above_zero);
+}

@@ -45,3 +45,6 @@ CLI::Option* add_colmap_path_option(CLI::App* cmd, std::string& colmap_path);
 // --random_seed: seeds the COLMAP stages a verb runs (see ColmapDialect::random_seed_args);
 // -1, the default, leaves COLMAP's own seeding.
 CLI::Option* add_random_seed_option(CLI::App* cmd, int& random_seed);
+
+// --max_ratio: Lowe's ratio test over the method's own; it must be above 0 (1 or more: no test).
+CLI::Option* add_max_ratio_option(CLI::App* cmd, double& max_ratio, const std::string& description);

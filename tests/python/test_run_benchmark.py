@@ -1,8 +1,8 @@
 """eth_sfm_scripts/run_benchmark.py on examples/scene with the real colmap_boost and COLMAP.
 
 One seed's run is repeated exactly by a second call; several seeds give mean ± standard
-deviation cells computed from each seed's stats.json; bad seed lists are refused before anything
-runs.
+deviation cells computed from each seed's stats.json; --max_ratio runs every method at each ratio
+and --plot_path draws them; bad seed and ratio lists are refused before anything runs.
 
 Run by CTest (Python.RunBenchmark), which sets FEATUREBOOSTER_COLMAP_BOOST.
 """
@@ -10,6 +10,7 @@ Run by CTest (Python.RunBenchmark), which sets FEATUREBOOSTER_COLMAP_BOOST.
 import json
 import math
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -38,6 +39,11 @@ def dataset(tmp_path_factory):
     return root
 
 
+def table_rows(text):
+    return [[c.strip() for c in line.strip("|").split("|")]
+            for line in text.splitlines() if line.startswith("| ")]
+
+
 def stats(workspace, seed):
     with open(workspace / ("00-sift-seed%d" % seed) / "stats.json") as f:
         return json.load(f)
@@ -61,9 +67,43 @@ def test_a_seed_repeats_and_several_give_mean_and_spread(dataset, tmp_path):
     assert row.split("|")[2].strip() == "5.0 ± 0.0"  # images
 
 
-@pytest.mark.parametrize("seeds", ["0,0", "-1", "a,b"])
-def test_bad_seed_lists_are_refused_before_any_run(dataset, tmp_path, seeds):
-    r = benchmark(dataset, tmp_path / "w", "--random_seeds", seeds)
+@pytest.mark.parametrize("option,value", [("--random_seeds", v) for v in ("0,0", "-1", "a,b")] +
+                         [("--max_ratio", v) for v in ("0", "-1", "nan", "x", "0.8,0.8")])
+def test_bad_seed_and_ratio_lists_are_refused_before_any_run(dataset, tmp_path, option, value):
+    r = benchmark(dataset, tmp_path / "w", option, value)
     assert r.returncode == 2
-    assert "--random_seeds" in r.stderr
+    assert option in r.stderr
     assert not (tmp_path / "w").exists()
+
+
+def test_every_method_at_each_ratio_with_a_plot(dataset, tmp_path):
+    workspace, plot = tmp_path / "w", tmp_path / "ratios.svg"
+    r = benchmark(dataset, workspace, "--random_seeds", "0", "--max_ratio", "0.7,0.8",
+                  "--plot_path", plot)
+    assert r.returncode == 0, r.stderr
+    assert "--max_ratio 0.7" in r.stderr and "--max_ratio 0.8" in r.stderr
+    runs = {}
+    for ratio in ("0.7", "0.8"):
+        with open(workspace / ("ratio" + ratio) / "00-sift-seed0" / "stats.json") as f:
+            runs[ratio] = json.load(f)
+        assert runs[ratio]["max_ratio"] == pytest.approx(float(ratio))
+        row = next(cells for cells in table_rows(r.stdout) if cells[:2] == ["sift", ratio])
+        assert row[4] == str(runs[ratio]["num_sparse_points"])  # method, ratio, images, registered
+    assert runs["0.7"]["num_inlier_matches"] < runs["0.8"]["num_inlier_matches"]
+
+    # One line, fewer points (lower, a larger y) at the stricter ratio.
+    svg = plot.read_text()
+    assert svg.count("<polyline") == 1 and "ratio test" in svg
+    points = re.search(r'<polyline points="([^"]+)"', svg).group(1).split()
+    (x1, y1), (x2, y2) = [tuple(map(float, p.split(","))) for p in points]
+    assert x1 < x2
+    assert (y1 > y2) == (runs["0.7"]["num_sparse_points"] < runs["0.8"]["num_sparse_points"])
+
+    again = benchmark(dataset, workspace, "--random_seeds", "0", "--max_ratio", "0.8,0.7")
+    assert again.returncode == 0 and again.stderr.count("reusing") == 2
+
+
+def test_a_plot_needs_two_ratios(dataset, tmp_path):
+    r = benchmark(dataset, tmp_path / "w", "--max_ratio", "0.8", "--plot_path", tmp_path / "p.svg")
+    assert r.returncode == 2 and "two or more" in r.stderr
+    assert not (tmp_path / "w").exists() and not (tmp_path / "p.svg").exists()
