@@ -240,9 +240,11 @@ def main():
         with open(args.output_path, "w") as f:
             print_table(rows, f, columns)
             print(caption, end="", file=f)
-    if args.plot_path:
+    if args.plot_path and any(runs for _, _, runs in rows):
         plot_ratios(rows, args.plot_path, bool(args.gt_path))
         print("wrote %s" % args.plot_path)
+    elif args.plot_path:
+        print("no run succeeded: nothing to plot", file=sys.stderr)
     return 0 if all(s is not None for _, _, s in rows) else 1
 
 
