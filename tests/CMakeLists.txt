@@ -195,4 +195,9 @@ if(Python3_Interpreter_FOUND)
             ${CMAKE_CURRENT_SOURCE_DIR}/python/test_run_benchmark.py)
   set_tests_properties(Python.RunBenchmark PROPERTIES ENVIRONMENT
     "${FEATUREBOOSTER_TEST_ENVIRONMENT};PYTHONDONTWRITEBYTECODE=1;FEATUREBOOSTER_COLMAP_BOOST=$<TARGET_FILE:colmap_boost>")
+  # eth_sfm_scripts/compare_scenes.py: several scenes' run_benchmark.py workspaces in one table.
+  add_test(NAME Python.CompareScenes
+    COMMAND ${Python3_EXECUTABLE} -m pytest -q -p no:cacheprovider
+            ${CMAKE_CURRENT_SOURCE_DIR}/python/test_compare_scenes.py)
+  set_tests_properties(Python.CompareScenes PROPERTIES ENVIRONMENT "PYTHONDONTWRITEBYTECODE=1")
 endif()

@@ -1,6 +1,6 @@
 # The trainer's rendered scenes end to end on ORB (no colmap needed): scenes painted with
 # examples/scene are rendered into WORK/rendered, their pairs train, and a cache made with other
-# settings is refused.
+# settings is refused; --write_rendered_scenes_path renders scenes for SfM alone.
 file(REMOVE_RECURSE "${WORK_DIR}")
 set(common --image_path ${IMAGES} --model_config ORB+Boost-B --batch_size 2 --warmup 1
            --max_num_features 300 --num_threads 1 --seed 5 --multiview_fraction 1 --steps 2
@@ -36,4 +36,41 @@ run_trainer(1 --workspace_path ${WORK_DIR}/a --rendered_scenes 2 --rendered_view
             --output_path ${WORK_DIR}/c.safetensors)
 if(NOT output MATCHES "was made with .* this run asks for")
   message(FATAL_ERROR "scenes rendered with other settings were not refused")
+endif()
+
+# --write_rendered_scenes_path: scenes painted with every image, for SfM (no workspace needed).
+# The same seed renders the same images, more scenes add to the folder, other settings are refused.
+set(val ${WORK_DIR}/val)
+run_trainer(0 --write_rendered_scenes_path ${val} --rendered_scenes 2 --rendered_views 3)
+if(NOT output MATCHES "wrote 2 rendered scenes of 3 views, painted with 5 images")
+  message(FATAL_ERROR "the rendered scenes were not reported")
+endif()
+foreach(file images/0002.png gt/0002.png.camera depth/0002.tiff)
+  if(NOT EXISTS ${val}/0001/${file} OR EXISTS ${val}/0001.part)
+    message(FATAL_ERROR "scene 0001 lacks ${file} or was left half-written")
+  endif()
+endforeach()
+file(SHA256 ${val}/0000/images/0001.png first)
+run_trainer(0 --write_rendered_scenes_path ${val} --rendered_scenes 3 --rendered_views 3)
+if(output MATCHES "rendering scene [12] " OR NOT output MATCHES "rendering scene 3 / 3")
+  message(FATAL_ERROR "a third scene did not render alone")
+endif()
+file(SHA256 ${val}/0000/images/0001.png again)
+run_trainer(0 --write_rendered_scenes_path ${WORK_DIR}/val2 --rendered_scenes 1 --rendered_views 3)
+file(SHA256 ${WORK_DIR}/val2/0000/images/0001.png twin)
+set(seed5 ${common})
+string(REPLACE "--seed;5" "--seed;6" common "${common}")
+run_trainer(0 --write_rendered_scenes_path ${WORK_DIR}/val3 --rendered_scenes 1 --rendered_views 3)
+set(common ${seed5})
+file(SHA256 ${WORK_DIR}/val3/0000/images/0001.png other)
+if(NOT first STREQUAL again OR NOT first STREQUAL twin OR first STREQUAL other)
+  message(FATAL_ERROR "rendering does not follow the seed alone")
+endif()
+run_trainer(1 --write_rendered_scenes_path ${val} --rendered_scenes 3 --rendered_views 4)
+if(NOT output MATCHES "was made with .* this run asks for")
+  message(FATAL_ERROR "scenes rendered with other settings were not refused")
+endif()
+run_trainer(1 --write_rendered_scenes_path ${WORK_DIR}/none)
+if(NOT output MATCHES "needs --rendered_scenes of 1 or more" OR EXISTS ${WORK_DIR}/none)
+  message(FATAL_ERROR "rendering no scene was not refused")
 endif()

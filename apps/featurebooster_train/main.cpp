@@ -43,7 +43,9 @@ int main(int argc, char** argv) {
                  "Folder of training images (required unless --data_bundle_path)")
       ->check(CLI::ExistingDirectory);
   add_renamed_option(&app, "--workspace_path", "--work_path", o.workspace_path,
-                     "Cache of pairs and features, checkpoints", true);
+                     "Cache of pairs and features, checkpoints (required unless "
+                     "--write_rendered_scenes_path)",
+                     false);
   app.add_option("--output_path", o.output_path, "The trained .safetensors (needed to train)");
   app.add_option("--model_config", o.model_config, "Registry name or JSON configuration")
       ->capture_default_str();
@@ -222,9 +224,17 @@ int main(int argc, char** argv) {
                  "Prepare the data as for training (pairs, features, labels), write it here as "
                  "one compact file (a .fbdata bundle, for --data_bundle_path) and exit")
       ->excludes(bundle);
+  app.add_option("--write_rendered_scenes_path", o.rendered_scenes_path,
+                 "Render --rendered_scenes scenes of --rendered_views views, painted with every "
+                 "image of --image_path (the seed draws them), into this folder (NNNN/images, "
+                 "gt in Strecha's camera format, depth) and exit: scenes with known cameras for "
+                 "run_benchmark.py --gt_path, e.g. painted with photographs never trained on")
+      ->excludes(bundle);
   return run_command_line(app, argc, argv, [&] {
     if (o.image_path.empty() && o.data_bundles.empty())
       throw fb::Error("--image_path is required (or --data_bundle_path)");
+    if (o.workspace_path.empty() && o.rendered_scenes_path.empty())
+      throw fb::Error("--workspace_path is required");
     if (o.negative_px < o.positive_px)
       throw fb::Error("--negative_px must be at least --positive_px");
     if (o.teacher.empty() != (o.distill_weight == 0.0))
@@ -244,7 +254,9 @@ int main(int argc, char** argv) {
     o.multiview.max_features = o.max_num_features;
     o.multiview.positive_px = o.positive_px;
     o.multiview.negative_px = o.negative_px;
-    if (o.sequences_path.empty()) {
+    if (!o.rendered_scenes_path.empty()) {
+      fb::train::write_rendered_scenes(o);
+    } else if (o.sequences_path.empty()) {
       fb::train::train(o);
     } else {
       fb::train::write_sequences(o);

@@ -122,9 +122,9 @@ Scene load_rendered_scene(const fs::path& dir, const MultiviewSource& s, const M
   return scene;
 }
 
-// WORK/rendered/NNN, each rendered once (painted with textures drawn by the seed).
-std::vector<fs::path> rendered_scene_folders(const MultiviewSource& s, const fs::path& work) {
-  const fs::path root = work / "rendered";
+}  // namespace
+
+std::vector<fs::path> render_scenes(const MultiviewSource& s, const fs::path& root) {
   const RenderOptions& r = s.render;
   check_made_with(root, {{"seed", s.seed},
                          {"views", r.views},
@@ -133,7 +133,7 @@ std::vector<fs::path> rendered_scene_folders(const MultiviewSource& s, const fs:
                          {"focal_px", r.focal_px},
                          {"textures", s.textures.size()},
                          {"renderer", 1}});
-  if (s.textures.empty()) throw Error("rendered scenes need training images to paint them with");
+  if (s.textures.empty()) throw Error("rendered scenes need images to paint them with");
   std::vector<fs::path> folders;
   for (int k = 0; k < s.rendered_scenes; ++k) {
     std::ostringstream name;
@@ -158,6 +158,8 @@ std::vector<fs::path> rendered_scene_folders(const MultiviewSource& s, const fs:
   }
   return folders;
 }
+
+namespace {
 
 // Every pair (i < j) of the images `use` selects, with enough labelled correspondences.
 void add_pairs(const Scene& scene, const std::vector<std::size_t>& use, const MultiviewSource& s,
@@ -211,7 +213,7 @@ MultiviewPairs prepare_multiview(const MultiviewSource& source, const ModelConfi
   }
   if (source.rendered_scenes > 0) {
     const std::size_t before = pairs.train.size();
-    for (const fs::path& dir : rendered_scene_folders(source, work_path)) {
+    for (const fs::path& dir : render_scenes(source, fs::path(work_path) / "rendered")) {
       const Scene scene = load_rendered_scene(dir, source, c);
       add_pairs(scene, indices(0, scene.files.images.size()), source, pairs.train);
     }

@@ -1,5 +1,6 @@
 #pragma once
 // The trainer's second data source: real pairs of photographs with known cameras.
+#include <filesystem>
 #include <string>
 #include <vector>
 
@@ -36,6 +37,12 @@ struct MultiviewPairs {
 // join the training pairs.
 MultiviewPairs prepare_multiview(const MultiviewSource& source, const ModelConfig& c,
                                  const std::string& work_path);
+
+// Renders `source.rendered_scenes` scenes into ROOT/NNNN (write_rendered_scene's layout), each
+// painted with textures the seed draws from `source.textures`; scenes already there are kept, and
+// a ROOT made with other settings is refused. Returns the scenes' folders.
+std::vector<std::filesystem::path> render_scenes(const MultiviewSource& source,
+                                                 const std::filesystem::path& root);
 
 // Mutual nearest neighbours of one real pair judged by its labels (judge_matches()): the
 // accuracy, and the correct and all matches.

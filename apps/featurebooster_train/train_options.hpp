@@ -45,6 +45,7 @@ struct TrainOptions {
   bool validate_only = false;        // print the validation of --init and exit
   std::vector<std::string> data_bundles;  // set: train on these (data_bundle.hpp)
   std::string write_data_bundle;          // set: write the prepared data here as a bundle, exit
+  std::string rendered_scenes_path;       // set: render scenes painted with every image here, exit
   std::string device = "cpu";             // where LibTorch trains: cpu, or cuda (CUDA LibTorch)
   BoostTerm boost_term = BoostTerm::kPerQuery;
 };

@@ -175,14 +175,19 @@ fb::RowMatrixXf descriptor_sample(const std::vector<Pair>& pairs) {
 }
 
 // The training images and the held-out tenth (by seed), recorded in WORK/split.json.
-std::pair<std::vector<fs::path>, std::vector<fs::path>> split_images(const TrainOptions& o) {
+std::vector<fs::path> image_files(const std::string& dir) {
   std::vector<fs::path> images;
-  for (const auto& e : fs::directory_iterator(o.image_path)) {
+  for (const auto& e : fs::directory_iterator(dir)) {
     const std::string ext = e.path().extension().string();
     if (ext == ".jpg" || ext == ".jpeg" || ext == ".png" || ext == ".JPG")
       images.push_back(e.path());
   }
   std::sort(images.begin(), images.end());
+  return images;
+}
+
+std::pair<std::vector<fs::path>, std::vector<fs::path>> split_images(const TrainOptions& o) {
+  std::vector<fs::path> images = image_files(o.image_path);
   if (images.size() < 2) throw fb::Error("'" + o.image_path + "' needs at least two images");
   std::shuffle(images.begin(), images.end(), std::mt19937(o.seed));
   const auto held_out = std::max<std::size_t>(
@@ -218,6 +223,19 @@ void write_sequences(const TrainOptions& o) {
     }
   }
   std::cout << "wrote " << validation.size() << " sequences to " << o.sequences_path << '\n';
+}
+
+void write_rendered_scenes(const TrainOptions& o) {
+  if (o.multiview.rendered_scenes < 1)
+    throw fb::Error("--write_rendered_scenes_path needs --rendered_scenes of 1 or more");
+  MultiviewSource source = o.multiview;
+  for (const fs::path& p : image_files(o.image_path)) source.textures.push_back(p.string());
+  if (source.textures.empty()) throw fb::Error("'" + o.image_path + "' has no images to paint");
+  source.seed = o.seed;
+  const std::vector<fs::path> scenes = render_scenes(source, o.rendered_scenes_path);
+  std::cout << "wrote " << scenes.size() << " rendered scenes of " << source.render.views
+            << " views, painted with " << source.textures.size() << " images, to "
+            << o.rendered_scenes_path << '\n';
 }
 
 }  // namespace featurebooster::train

@@ -17,11 +17,17 @@ void refuse_cache_made_otherwise(const std::filesystem::path& dir, const nlohman
                                  const nlohmann::json& want);
 // The training warps' settings, as caches and bundles record them.
 nlohmann::json warp_settings(const PairSampling& s);
+// The images of a folder (.jpg, .jpeg, .png), sorted by name.
+std::vector<std::filesystem::path> image_files(const std::string& dir);
 // The training images and the held-out tenth (by seed), recorded in WORK/split.json.
 std::pair<std::vector<std::filesystem::path>, std::vector<std::filesystem::path>> split_images(
     const TrainOptions& o);
 // HPatches layout (v_NAME/1.png .. 6.png, H_1_k) of the held-out images, for eval_hpatches.
 void write_sequences(const TrainOptions& o);
+// Renders --rendered_scenes scenes painted with every image of --image_path (render_scenes())
+// into --write_rendered_scenes_path: scenes with known cameras for SfM, e.g. a validation set
+// painted with photographs never trained on.
+void write_rendered_scenes(const TrainOptions& o);
 // Makes (or reuses) `pairs_per_image` warped pairs of each image and their features.
 std::vector<Pair> prepare_homography_pairs(const std::vector<std::filesystem::path>& images,
                                            int pairs_per_image, const std::string& tag,

@@ -1,0 +1,154 @@
+#!/usr/bin/env python3
+"""Methods compared over several scenes: what run_benchmark.py wrote for each scene, in one table.
+
+One scene's points say little (a scene's spread between methods is a few per cent, and a mapper
+that starts wrong loses half of them), so for a set of scenes, e.g. rendered ones
+(featurebooster_train --write_rendered_scenes_path), each run_benchmark.py workspace is read and
+each method gets one row per ratio test:
+
+    eth_sfm_scripts/compare_scenes.py ws/0000 ws/0001 ws/0002 --output_path scenes.md
+
+- failed: scenes where some run of the method registered fewer images than the scene has or,
+  where eval_sfm.json is there (--gt_path), whose camera-centre RMSE is above --failed_rmse
+  (ground-truth units): a model that is wrong, not only smaller;
+- points and inlier matches against the baseline method (--baseline, default sift): the
+  geometric mean over scenes of the ratio of the means over seeds; points only over the scenes
+  where neither the method nor the baseline failed;
+- centre RMSE: the median over scenes of the mean over seeds.
+
+Python 3 standard library only.
+"""
+
+import argparse
+import glob
+import json
+import math
+import os
+import re
+import statistics
+import sys
+
+RUN = re.compile(r"^\d+-(?P<method>.+)-seed\d+$")
+
+
+def read_runs(workspace):
+    """{(method, ratio): [stats with 'centre_rmse' added]} of one scene's workspace."""
+    runs = {}
+    for path in sorted(glob.glob(os.path.join(workspace, "**", "stats.json"), recursive=True)):
+        folder = os.path.dirname(path)
+        match = RUN.match(os.path.basename(folder))
+        if match is None:
+            continue
+        with open(path) as f:
+            stats = json.load(f)
+        accuracy = os.path.join(folder, "eval_sfm.json")
+        if os.path.exists(accuracy):
+            with open(accuracy) as f:
+                stats["centre_rmse"] = json.load(f).get("centre_rmse")
+        key = (match.group("method"), stats.get("max_ratio"))
+        runs.setdefault(key, []).append(stats)
+    return runs
+
+
+def failed(runs, failed_rmse):
+    for s in runs:
+        if s["num_reg_images"] < s["num_images"]:
+            return True
+        rmse = s.get("centre_rmse")
+        if rmse is not None and not rmse <= failed_rmse:
+            return True
+    return False
+
+
+def mean_of(runs, key):
+    return statistics.mean(s[key] for s in runs)
+
+
+def geometric_mean_change(ratios):
+    if not ratios:
+        return None
+    return math.exp(statistics.mean(math.log(r) for r in ratios)) - 1.0
+
+
+def compare(scenes, baseline, failed_rmse):
+    """Rows (dicts) of the table, one per method and ratio, in the order they first appear."""
+    rows = []
+    keys = []
+    for runs in scenes:
+        for key in runs:
+            if key not in keys:
+                keys.append(key)
+    for method, ratio in keys:
+        row = {"method": method, "ratio": ratio, "scenes": 0, "failed": 0, "points": [],
+               "matches": [], "rmse": []}
+        for runs in scenes:
+            mine, base = runs.get((method, ratio)), runs.get((baseline, ratio))
+            if mine is None:
+                continue
+            row["scenes"] += 1
+            bad = failed(mine, failed_rmse)
+            row["failed"] += bad
+            if all(s.get("centre_rmse") is not None for s in mine):
+                row["rmse"].append(mean_of(mine, "centre_rmse"))
+            if base is None:
+                continue
+            row["matches"].append(mean_of(mine, "num_inlier_matches") /
+                                  mean_of(base, "num_inlier_matches"))
+            if not bad and not failed(base, failed_rmse):
+                row["points"].append(mean_of(mine, "num_sparse_points") /
+                                     mean_of(base, "num_sparse_points"))
+        rows.append(row)
+    return rows
+
+
+def percent(change):
+    return "-" if change is None else "%+.1f %%" % (100.0 * change)
+
+
+def table(rows, baseline):
+    header = ["method", "ratio", "scenes", "failed",
+              "points vs %s (scenes)" % baseline, "inlier matches vs %s" % baseline,
+              "centre RMSE (median)"]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for r in rows:
+        ratio = "own" if r["ratio"] is None else "%g" % r["ratio"]
+        points = "%s (%d)" % (percent(geometric_mean_change(r["points"])), len(r["points"]))
+        rmse = "-" if not r["rmse"] else "%.4f" % statistics.median(r["rmse"])
+        cells = [r["method"], ratio, str(r["scenes"]), str(r["failed"]), points,
+                 percent(geometric_mean_change(r["matches"])), rmse]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("workspaces", nargs="+", help="run_benchmark.py --workspace_path of each scene")
+    p.add_argument("--baseline", default="sift", help="the method the others are set against")
+    p.add_argument("--failed_rmse", type=float, default=0.1,
+                   help="a model whose camera-centre RMSE is above this failed (ground-truth "
+                        "units; default 0.1)")
+    p.add_argument("--output_path", help="also write the table (Markdown) here")
+    args = p.parse_args(argv)
+    if not args.failed_rmse > 0:
+        p.error("--failed_rmse must be above 0, not %g" % args.failed_rmse)
+    scenes = []
+    for workspace in args.workspaces:
+        runs = read_runs(workspace)
+        if not runs:
+            p.error("%s holds no run of run_benchmark.py (no NN-METHOD-seedS/stats.json)"
+                    % workspace)
+        scenes.append(runs)
+    if not any(key[0] == args.baseline for runs in scenes for key in runs):
+        p.error("no scene has a run of the baseline method '%s'" % args.baseline)
+    text = table(compare(scenes, args.baseline, args.failed_rmse), args.baseline)
+    sys.stdout.write(text)
+    if args.output_path:
+        tmp = args.output_path + ".part"
+        with open(tmp, "w") as f:
+            f.write(text)
+        os.replace(tmp, args.output_path)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
