@@ -28,7 +28,9 @@ import re
 import statistics
 import sys
 
-RUN = re.compile(r"^\d+-(?P<method>.+)-seed\d+$")
+# WS/NN-METHOD[-seedS], or WS/ratioR/NN-METHOD[-seedS] with run_benchmark.py --max_ratio
+RUN = re.compile(r"^\d+-(?P<method>.+?)(-seed\d+)?$")
+RATIO = re.compile(r"^ratio(?P<ratio>[0-9.]+)$")
 
 
 def read_runs(workspace):
@@ -45,7 +47,9 @@ def read_runs(workspace):
         if os.path.exists(accuracy):
             with open(accuracy) as f:
                 stats["centre_rmse"] = json.load(f).get("centre_rmse")
-        key = (match.group("method"), stats.get("max_ratio"))
+        # The workspace's ratio, not stats.json's: each method's own ratio test is one row
+        ratio = RATIO.match(os.path.basename(os.path.dirname(folder)))
+        key = (match.group("method"), float(ratio.group("ratio")) if ratio else None)
         runs.setdefault(key, []).append(stats)
     return runs
 
@@ -135,7 +139,7 @@ def main(argv=None):
     for workspace in args.workspaces:
         runs = read_runs(workspace)
         if not runs:
-            p.error("%s holds no run of run_benchmark.py (no NN-METHOD-seedS/stats.json)"
+            p.error("%s holds no run of run_benchmark.py (no NN-METHOD/stats.json)"
                     % workspace)
         scenes.append(runs)
     if not any(key[0] == args.baseline for runs in scenes for key in runs):

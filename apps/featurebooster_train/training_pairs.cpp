@@ -174,7 +174,6 @@ fb::RowMatrixXf descriptor_sample(const std::vector<Pair>& pairs) {
   return Eigen::Map<const fb::RowMatrixXf>(all.data_ptr<float>(), all.size(0), all.size(1));
 }
 
-// The training images and the held-out tenth (by seed), recorded in WORK/split.json.
 std::vector<fs::path> image_files(const std::string& dir) {
   std::vector<fs::path> images;
   for (const auto& e : fs::directory_iterator(dir)) {
@@ -186,6 +185,7 @@ std::vector<fs::path> image_files(const std::string& dir) {
   return images;
 }
 
+// The training images and the held-out tenth (by seed), recorded in WORK/split.json.
 std::pair<std::vector<fs::path>, std::vector<fs::path>> split_images(const TrainOptions& o) {
   std::vector<fs::path> images = image_files(o.image_path);
   if (images.size() < 2) throw fb::Error("'" + o.image_path + "' needs at least two images");

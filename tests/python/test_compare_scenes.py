@@ -18,7 +18,7 @@ SCRIPT = ROOT / "eth_sfm_scripts" / "compare_scenes.py"
 
 
 def write_run(workspace, folder, points, matches, rmse=None, registered=10, ratio=0.85):
-    run = workspace / ("ratio%g" % ratio) / folder
+    run = workspace / folder if ratio is None else workspace / ("ratio%g" % ratio) / folder
     run.mkdir(parents=True)
     stats = {"num_images": 10, "num_reg_images": registered, "num_sparse_points": points,
              "num_inlier_matches": matches, "max_ratio": ratio}
@@ -85,3 +85,16 @@ def test_each_ratio_is_its_own_row_and_bad_input_is_refused(tmp_path):
     r = compare(tmp_path / "a", "--failed_rmse", "0", "--output_path", tmp_path / "t.md")
     assert r.returncode == 2 and "--failed_rmse must be above 0" in r.stderr
     assert not (tmp_path / "t.md").exists()
+
+
+def test_runs_without_seeds_at_each_methods_own_ratio_compare(tmp_path):
+    # run_benchmark.py without --random_seeds or --max_ratio: WS/NN-METHOD, and stats.json
+    # holds each method's own ratio (0.8 for sift, 0.85 for the booster)
+    write_run(tmp_path / "a", "00-sift", 100, 10, ratio=None)
+    write_run(tmp_path / "a", "01-SIFT+Boost-F", 150, 10, ratio=None)
+    (tmp_path / "a" / "00-sift" / "stats.json").write_text(json.dumps(
+        {"num_images": 10, "num_reg_images": 10, "num_sparse_points": 100,
+         "num_inlier_matches": 10, "max_ratio": 0.8}))
+    r = compare(tmp_path / "a")
+    assert r.returncode == 0, r.stderr
+    assert rows(r.stdout)["SIFT+Boost-F"][1:5] == ["own", "1", "0", "+50.0 % (1)"]
