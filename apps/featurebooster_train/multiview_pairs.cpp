@@ -95,6 +95,30 @@ Scene load_scene(const fs::path& path, const MultiviewSource& s, const ModelConf
   return scene;
 }
 
+// A rendered scene's SIFT database holds as many features as it was extracted with: the count
+// is recorded beside it, so that a run asking for another is refused rather than given it.
+void check_rendered_features(const fs::path& dir, int max_features) {
+  const nlohmann::json want = {{"max_num_features", max_features}};
+  const fs::path record = dir / "made_with.json";
+  if (!fs::exists(dir / "database.db")) {
+    write_json_file(record.string(), want);
+    return;
+  }
+  const std::string db = "'" + (dir / "database.db").string() + "'";
+  if (!fs::exists(record)) {
+    throw Error(db +
+                " has no made_with.json beside it (made by an older trainer?): delete it, "
+                "or write " +
+                want.dump() + " there if it was made so");
+  }
+  const nlohmann::json had = nlohmann::json::parse(std::ifstream(record));
+  if (had != want) {
+    throw Error(db + " was extracted with " + had.dump() + ", this run asks for " + want.dump() +
+                ": delete it (the scene is kept and extracted again), or use another "
+                "--workspace_path");
+  }
+}
+
 // A rendered scene (write_rendered_scene's layout) with its exact depth maps.
 Scene load_rendered_scene(const fs::path& dir, const MultiviewSource& s, const ModelConfig& c) {
   Scene scene;
@@ -117,6 +141,7 @@ Scene load_rendered_scene(const fs::path& dir, const MultiviewSource& s, const M
     for (const std::string& png : scene.files.resized)
       scene.views.push_back(orb_view_of(scene, png, c, s.max_features));
   } else {
+    check_rendered_features(dir, s.max_features);
     extract_views(scene, dir / "database.db", s, c);
   }
   return scene;
