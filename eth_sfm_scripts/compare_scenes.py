@@ -16,6 +16,13 @@ each method gets one row per ratio test:
   where neither the method nor the baseline failed;
 - centre RMSE: the median over scenes of the mean over seeds.
 
+With --matching_json (what `colmap_boost eval_hpatches` or `eval_multiview` wrote for the same
+methods, matched by the name's last path component) and --plot_path, an SVG sets each method's
+points against its MMA@3 and, from eval_multiview, its correct matches per pair: where SfM and
+the matching benchmark agree, and where a loss trades one for the other.
+
+    eth_sfm_scripts/compare_scenes.py ws/entry --matching_json entry.json --plot_path trade.svg
+
 Python 3 standard library only.
 """
 
@@ -27,6 +34,10 @@ import os
 import re
 import statistics
 import sys
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "scripts"))
+from plot_training_log import MARGIN_L, MARGIN_T, PANEL_H, PANEL_W, axes, escape, \
+    write_atomically  # noqa: E402
 
 # WS/NN-METHOD[-seedS], or WS/ratioR/NN-METHOD[-seedS] with run_benchmark.py --max_ratio
 RUN = re.compile(r"^\d+-(?P<method>.+?)(-seed\d+)?$")
@@ -124,6 +135,82 @@ def table(rows, baseline):
     return "\n".join(lines) + "\n"
 
 
+def read_matching(paths):
+    """{method's last path component: {"MMA@3": v, "correct": v or None}} of eval_hpatches
+    (MMA at the 3 px threshold) or eval_multiview (mma3, num_correct) outputs; later files win."""
+    methods = {}
+    for path in paths:
+        try:
+            with open(path) as f:
+                report = json.load(f)
+            entries = report["methods"]
+            for method, m in entries.items():
+                if "mma3" in m:
+                    values = {"MMA@3": m["mma3"], "correct": m["num_correct"]}
+                else:
+                    values = {"MMA@3": m["mma"]["all"][report["thresholds"].index(3)],
+                              "correct": None}
+                methods[os.path.basename(method)] = values
+        except (OSError, ValueError, KeyError, TypeError, AttributeError, IndexError) as e:
+            raise ValueError("%s is not what eval_hpatches or eval_multiview writes (%s: %s)"
+                             % (path, type(e).__name__, e)) from e
+    return methods
+
+
+def scatter(x0, title, dots, x_label, y_label):
+    """SVG elements of one panel: dots [(name, x, y)], each named beside it."""
+    out, px = axes(x0, title, (min(d[1] for d in dots), max(d[1] for d in dots)),
+                   (min(d[2] for d in dots), max(d[2] for d in dots)), x_label, y_label)
+    placed = []  # the names' boxes so far: a name goes where it covers none of them
+    for name, x, y in dots:
+        cx, cy = px(x, y)
+        width = 6.2 * len(name)
+        boxes = [(cx + 6, cy - 5), (cx + 6, cy + 14), (cx - 6 - width, cy - 5),
+                 (cx - 6 - width, cy + 14)]
+        tx, ty = next((b for b in boxes if not any(
+            b[0] < x1 + w1 and x1 < b[0] + width and abs(b[1] - y1) < 12
+            for x1, y1, w1 in placed)), boxes[0])
+        placed.append((tx, ty, width))
+        out.append('<circle cx="%.1f" cy="%.1f" r="4" fill="#1f77b4"/>' % (cx, cy))
+        out.append('<text x="%.1f" y="%.1f" font-size="11">%s</text>' % (tx, ty, escape(name)))
+    return out
+
+
+def plot_trade(rows, matching, baseline, path, names):
+    """Points against MMA@3 (and correct matches per pair where every method has them), a dot
+    per method and ratio, named as `names` says; the number of dots drawn."""
+    ratios = {r["ratio"] for r in rows}
+    dots = []
+    for r in rows:
+        m = matching.get(os.path.basename(r["method"]))
+        change = geometric_mean_change(r["points"])
+        if m is None or change is None:
+            continue
+        name = names.get(r["method"], r["method"])
+        if len(ratios) > 1:
+            name += ", %g" % r["ratio"]
+        dots.append((name, m, 100.0 * change))
+    if not dots:
+        return 0
+    panels = [("MMA@3", "MMA@3")]
+    if all(m["correct"] is not None for _, m, _ in dots):
+        panels.append(("correct", "correct matches per pair"))
+    gap = 190  # room for the names of the dots at the right edge
+    width = MARGIN_L + len(panels) * (PANEL_W + gap)
+    out = ['<svg xmlns="http://www.w3.org/2000/svg" width="%d" height="%d" '
+           'font-family="sans-serif">' % (width, MARGIN_T + PANEL_H + 74),
+           '<rect width="100%" height="100%" fill="white"/>',
+           '<text x="%d" y="18" font-size="16" font-weight="bold">SfM points against matching'
+           '</text>' % MARGIN_L, '<g transform="translate(0,24)">']
+    for k, (key, title) in enumerate(panels):
+        out += scatter(MARGIN_L + k * (PANEL_W + gap), title,
+                       [(n, m[key], y) for n, m, y in dots], title,
+                       "points vs %s (%%)" % escape(baseline))
+    out.append("</g></svg>")
+    write_atomically(path, "\n".join(out) + "\n")
+    return len(dots)
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("workspaces", nargs="+", help="run_benchmark.py --workspace_path of each scene")
@@ -132,9 +219,27 @@ def main(argv=None):
                    help="a model whose camera-centre RMSE is above this failed (ground-truth "
                         "units; default 0.1)")
     p.add_argument("--output_path", help="also write the table (Markdown) here")
+    p.add_argument("--matching_json", action="append", default=[],
+                   help="eval_hpatches or eval_multiview output of the same methods (repeat to "
+                        "merge; with --plot_path)")
+    p.add_argument("--plot_path", help="an SVG of each method's points against its MMA@3")
+    p.add_argument("--label", action="append", default=[], metavar="METHOD=NAME",
+                   help="the plot's name for a method (repeat)")
     args = p.parse_args(argv)
     if not args.failed_rmse > 0:
         p.error("--failed_rmse must be above 0, not %g" % args.failed_rmse)
+    if bool(args.matching_json) != bool(args.plot_path):
+        p.error("--plot_path and --matching_json go together")
+    names = {}
+    for item in args.label:
+        method, equals, name = item.partition("=")
+        if not method or not equals:
+            p.error("--label takes METHOD=NAME, not '%s'" % item)
+        names[method] = name
+    try:
+        matching = read_matching(args.matching_json)
+    except ValueError as e:
+        p.error(str(e))
     scenes = []
     for workspace in args.workspaces:
         runs = read_runs(workspace)
@@ -144,7 +249,12 @@ def main(argv=None):
         scenes.append(runs)
     if not any(key[0] == args.baseline for runs in scenes for key in runs):
         p.error("no scene has a run of the baseline method '%s'" % args.baseline)
-    text = table(compare(scenes, args.baseline, args.failed_rmse), args.baseline)
+    rows = compare(scenes, args.baseline, args.failed_rmse)
+    if args.plot_path and not plot_trade(rows, matching, args.baseline, args.plot_path,
+                                            names):
+        p.error("no method with points (against %s) is in --matching_json: names are matched "
+                "by their last path component" % args.baseline)
+    text = table(rows, args.baseline)
     sys.stdout.write(text)
     if args.output_path:
         tmp = args.output_path + ".part"

@@ -91,17 +91,16 @@ def label(value):
     return ("%.3f" % value).rstrip("0").rstrip(".") if value != int(value) else str(int(value))
 
 
-def panel(x0, title, series, baselines, y_label, max_step, x_label="step", min_x=0):
-    """SVG elements of one panel: series [(name, colour, {x: value})], dashed baselines; x from
-    min_x to max_step (run_benchmark.py plots ratios with it)."""
-    values = [v for _, _, points in series for v in points.values()] + list(baselines.values())
-    y_ticks = nice_ticks(min(values), max(values))
-    x_ticks = nice_ticks(min_x, max_step)
+def axes(x0, title, x_range, y_range, x_label, y_label):
+    """SVG elements of a panel's frame, grid, ticks and labels over round ticks covering the
+    ranges, and px(x, y) -> SVG coordinates."""
+    y_ticks = nice_ticks(*y_range)
+    x_ticks = nice_ticks(*x_range)
     y_lo, y_hi, x_lo, x_hi = y_ticks[0], y_ticks[-1], x_ticks[0], x_ticks[-1]
 
-    def px(step, value):
-        return (x0 + PANEL_W * (step - x_lo) / (x_hi - x_lo),
-                MARGIN_T + PANEL_H * (1 - (value - y_lo) / (y_hi - y_lo)))
+    def px(x, y):
+        return (x0 + PANEL_W * (x - x_lo) / (x_hi - x_lo),
+                MARGIN_T + PANEL_H * (1 - (y - y_lo) / (y_hi - y_lo)))
 
     out = ['<text x="%.1f" y="%d" font-size="15" text-anchor="middle">%s</text>'
            % (x0 + PANEL_W / 2, MARGIN_T - 14, title)]
@@ -122,6 +121,14 @@ def panel(x0, title, series, baselines, y_label, max_step, x_label="step", min_x
     out.append('<text x="%d" y="%.1f" font-size="12" text-anchor="middle" '
                'transform="rotate(-90 %d %.1f)">%s</text>'
                % (x0 - 44, MARGIN_T + PANEL_H / 2, x0 - 44, MARGIN_T + PANEL_H / 2, y_label))
+    return out, px
+
+
+def panel(x0, title, series, baselines, y_label, max_step, x_label="step", min_x=0):
+    """SVG elements of one panel: series [(name, colour, {x: value})], dashed baselines; x from
+    min_x to max_step (run_benchmark.py plots ratios with it)."""
+    values = [v for _, _, points in series for v in points.values()] + list(baselines.values())
+    out, px = axes(x0, title, (min_x, max_step), (min(values), max(values)), x_label, y_label)
     legend_y = MARGIN_T + PANEL_H + 52
     for k, (name, colour, points) in enumerate(series):
         steps = sorted(points)
@@ -131,7 +138,7 @@ def panel(x0, title, series, baselines, y_label, max_step, x_label="step", min_x
             out.extend('<circle cx="%.1f" cy="%.1f" r="3" fill="%s"/>' % (*px(s, points[s]), colour)
                        for s in steps)
         if name in baselines:
-            _, y = px(x_lo, baselines[name])
+            _, y = px(min_x, baselines[name])
             out.append('<line x1="%d" y1="%.1f" x2="%d" y2="%.1f" stroke="%s" '
                        'stroke-dasharray="6,4"/>' % (x0, y, x0 + PANEL_W, y, colour))
         lx, ly = x0 + (k % 2) * 210, legend_y + (k // 2) * 16  # two names a row

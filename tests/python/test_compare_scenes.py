@@ -2,13 +2,15 @@
 
 The stats are written here (the aggregation is what is tested; run_benchmark.py's own test
 runs COLMAP): failed models are counted and left out of the points, seeds are averaged before
-scenes, points and matches are geometric means of ratios, the centre error a median.
+scenes, points and matches are geometric means of ratios, the centre error a median; the plot
+places each method by its points and its matching figures, and bad plot input writes nothing.
 
 Run by CTest (Python.CompareScenes).
 """
 
 import json
 import math
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -98,3 +100,60 @@ def test_runs_without_seeds_at_each_methods_own_ratio_compare(tmp_path):
     r = compare(tmp_path / "a")
     assert r.returncode == 0, r.stderr
     assert rows(r.stdout)["SIFT+Boost-F"][1:5] == ["own", "1", "0", "+50.0 % (1)"]
+
+
+def dots(svg):
+    """{name: (cx, cy)} of the plot's dots, the name being the text that follows each."""
+    found = re.findall(r'<circle cx="([0-9.]+)" cy="([0-9.]+)"[^>]*/>\s*<text[^>]*>([^<]*)</text>',
+                       svg)
+    return {name: (float(x), float(y)) for x, y, name in found}
+
+
+def test_the_plot_sets_points_against_matching(tmp_path):
+    write_run(tmp_path / "a", "00-sift-seed0", 1000, 10)
+    write_run(tmp_path / "a", "01-precise-seed0", 900, 10)     # -10 % points
+    write_run(tmp_path / "a", "02-many.pth-seed0", 1200, 10)   # +20 %
+    write_run(tmp_path / "a", "03-unmatched-seed0", 1100, 10)  # not in the JSON: no dot
+    multiview = tmp_path / "entry.json"
+    multiview.write_text(json.dumps({"methods": {
+        "sift": {"mma3": 0.40, "num_correct": 500, "num_matches": 1250},
+        "precise": {"mma3": 0.46, "num_correct": 480, "num_matches": 1043},
+        "weights/many.pth": {"mma3": 0.38, "num_correct": 530, "num_matches": 1394}}}))
+    svg = tmp_path / "trade.svg"
+    r = compare(tmp_path / "a", "--matching_json", multiview, "--plot_path", svg,
+                "--label", "many.pth=authors' <many>")
+    assert r.returncode == 0, r.stderr
+    text = svg.read_text()
+    assert "correct matches per pair" in text and text.count("<circle") == 6
+    left = dots(text.split("correct matches per pair")[0])
+    assert set(left) == {"sift", "precise", "authors' &lt;many&gt;"}
+    # more points higher up, more MMA@3 further right
+    assert left["authors' &lt;many&gt;"][1] < left["sift"][1] < left["precise"][1]
+    assert left["authors' &lt;many&gt;"][0] < left["sift"][0] < left["precise"][0]
+    # eval_hpatches' reports have MMA at each threshold and no correct count: one panel
+    hpatches = tmp_path / "seq.json"
+    hpatches.write_text(json.dumps({"thresholds": [1, 2, 3], "methods": {
+        "sift": {"mma": {"all": [0.5, 0.7, 0.76]}, "num_matches": 240},
+        "precise": {"mma": {"all": [0.6, 0.75, 0.80]}, "num_matches": 220}}}))
+    r = compare(tmp_path / "a", "--matching_json", hpatches, "--plot_path", svg)
+    assert r.returncode == 0, r.stderr
+    text = svg.read_text()
+    assert "correct matches per pair" not in text and set(dots(text)) == {"sift", "precise"}
+
+
+def test_bad_plot_input_is_refused_and_nothing_is_written(tmp_path):
+    write_run(tmp_path / "a", "00-sift-seed0", 1000, 10)
+    svg = tmp_path / "trade.svg"
+    r = compare(tmp_path / "a", "--plot_path", svg)
+    assert r.returncode == 2 and "--plot_path and --matching_json go together" in r.stderr
+    broken = tmp_path / "broken.json"
+    broken.write_text('{"methods": {"sift": {"mma3": 0.4}}}')
+    r = compare(tmp_path / "a", "--matching_json", broken, "--plot_path", svg)
+    assert r.returncode == 2 and "is not what eval_hpatches or eval_multiview writes" in r.stderr
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps({"methods": {"orb": {"mma3": 0.3, "num_correct": 100}}}))
+    r = compare(tmp_path / "a", "--matching_json", other, "--plot_path", svg)
+    assert r.returncode == 2 and "no method with points (against sift)" in r.stderr
+    r = compare(tmp_path / "a", "--matching_json", other, "--plot_path", svg, "--label", "orb")
+    assert r.returncode == 2 and "--label takes METHOD=NAME, not 'orb'" in r.stderr
+    assert not svg.exists() and list(tmp_path.glob(".plot-*")) == []
