@@ -37,7 +37,7 @@ import sys
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "scripts"))
 from plot_training_log import MARGIN_L, MARGIN_T, PANEL_H, PANEL_W, axes, escape, \
-    write_atomically  # noqa: E402
+    svg_document, write_atomically  # noqa: E402
 
 # WS/NN-METHOD[-seedS], or WS/ratioR/NN-METHOD[-seedS] with run_benchmark.py --max_ratio
 RUN = re.compile(r"^\d+-(?P<method>.+?)(-seed\d+)?$")
@@ -197,17 +197,13 @@ def plot_trade(rows, matching, baseline, path, names):
         panels.append(("correct", "correct matches per pair"))
     gap = 190  # room for the names of the dots at the right edge
     width = MARGIN_L + len(panels) * (PANEL_W + gap)
-    out = ['<svg xmlns="http://www.w3.org/2000/svg" width="%d" height="%d" '
-           'font-family="sans-serif">' % (width, MARGIN_T + PANEL_H + 74),
-           '<rect width="100%" height="100%" fill="white"/>',
-           '<text x="%d" y="18" font-size="16" font-weight="bold">SfM points against matching'
-           '</text>' % MARGIN_L, '<g transform="translate(0,24)">']
+    out = []
     for k, (key, title) in enumerate(panels):
         out += scatter(MARGIN_L + k * (PANEL_W + gap), title,
                        [(n, m[key], y) for n, m, y in dots], title,
                        "points vs %s (%%)" % escape(baseline))
-    out.append("</g></svg>")
-    write_atomically(path, "\n".join(out) + "\n")
+    write_atomically(path, svg_document(width, MARGIN_T + PANEL_H + 74,
+                                        "SfM points against matching", out))
     return len(dots)
 
 

@@ -34,7 +34,7 @@ import time
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "scripts"))
 from option_names import add_renamed  # noqa: E402
 from plot_training_log import GAP, MARGIN_B, MARGIN_L, MARGIN_T, PANEL_H, PANEL_W, escape, \
-    panel, write_atomically  # noqa: E402
+    panel, svg_document, write_atomically  # noqa: E402
 
 # Registry names resolve to this checkout's models/ when the runs are not told otherwise (the
 # built binaries search only FEATUREBOOSTER_MODEL_PATH and the installed models).
@@ -159,18 +159,13 @@ def plot_ratios(rows, path, with_gt):
     ratios = sorted({ratio for _, ratio, _ in rows})
     width = MARGIN_L + len(panels) * PANEL_W + (len(panels) - 1) * GAP + 30
     height = MARGIN_T + PANEL_H + MARGIN_B + 16 * ((len(names) + 1) // 2) + 24
-    out = ['<svg xmlns="http://www.w3.org/2000/svg" width="%d" height="%d" '
-           'font-family="sans-serif">' % (width, height),
-           '<rect width="100%" height="100%" fill="white"/>',
-           '<text x="%d" y="18" font-size="16" font-weight="bold">SfM against the ratio test'
-           '</text>' % MARGIN_L, '<g transform="translate(0,24)">']
+    out = []
     for k, (title, key, y_label) in enumerate(panels):
         lines = [(escape(n), PALETTE[i % len(PALETTE)], series[key][n])
                  for i, n in enumerate(names) if n in series[key]]
         out += panel(MARGIN_L + k * (PANEL_W + GAP), title, lines, {}, y_label, ratios[-1],
                      x_label="ratio test", min_x=ratios[0])
-    out.append("</g></svg>")
-    write_atomically(path, "\n".join(out) + "\n")
+    write_atomically(path, svg_document(width, height, "SfM against the ratio test", out))
 
 
 def ratio_list(text):

@@ -159,19 +159,24 @@ def render(run, title):
     baselines = {names[s]: v for s, v in run["raw"].items() if run[s]}
     width = MARGIN_L + 2 * PANEL_W + GAP + 30
     height = MARGIN_T + PANEL_H + MARGIN_B + 20
-    out = ['<svg xmlns="http://www.w3.org/2000/svg" width="%d" height="%d" '
-           'font-family="sans-serif">' % (width, height + 24),
-           '<rect width="100%" height="100%" fill="white"/>',
-           '<text x="%d" y="18" font-size="16" font-weight="bold">%s</text>' % (MARGIN_L, title),
-           '<g transform="translate(0,24)">']
+    out = []
     if run["loss"]:
         out += panel(MARGIN_L, "training loss", [("loss", "#555", run["loss"])], {}, "loss",
                      max_step)
     if validation:
         out += panel(MARGIN_L + PANEL_W + GAP, "validation MMA@3", validation, baselines,
                      "MMA@3", max_step)
-    out.append("</g></svg>")
-    return "\n".join(out) + "\n"
+    return svg_document(width, height + 24, title, out)
+
+
+def svg_document(width, height, title, elements):
+    """The SVG text of panels' elements under a title (escaped here), on white."""
+    head = ['<svg xmlns="http://www.w3.org/2000/svg" width="%d" height="%d" '
+            'font-family="sans-serif">' % (width, height),
+            '<rect width="100%" height="100%" fill="white"/>',
+            '<text x="%d" y="18" font-size="16" font-weight="bold">%s</text>'
+            % (MARGIN_L, escape(title)), '<g transform="translate(0,24)">']
+    return "\n".join(head + elements + ["</g></svg>"]) + "\n"
 
 
 def write_atomically(path, text):
