@@ -1,4 +1,5 @@
 // The public API: input checks, the OpenCV and raw-buffer overloads, threads, model lookup.
+#include <cmath>
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
@@ -127,6 +128,35 @@ TEST(Booster, AppendedInputBitsFollowTheNetworksBits) {
                 .boost(fb::RowMatrixXf(0, 4), fb::RowMatrixXf(0, 256))
                 .cols(),
             512);
+}
+
+TEST(Booster, AppendedWeightedInputFollowsTheNetworksUnitOutput) {
+  const fb::ModelConfig c = small("SIFT+Boost-F");
+  fb::ModelConfig appended = c;
+  appended.append_input_weight = 0.75F;
+  appended.output_dim = c.output_dim + c.descriptor_dim;
+  const fb::TensorMap w = fb::random_weights(c, 4);  // the same tensors serve both
+  const fb::RowMatrixXf g = fbtest::gaussian_matrix(40, 4, 1, 0.5F);
+  const fb::RowMatrixXf d = fbtest::gaussian_matrix(40, 128, 2, 3.0F);  // rows far from unit
+  const fb::RowMatrixXf network = fb::Booster::from_tensors(c, w).boost(g, d);
+  const float scale = 1.0F / std::sqrt(1.0F + 0.75F * 0.75F);
+  for (const bool fast : {true, false}) {
+    fb::EngineOptions engine;
+    engine.backend = fast ? fb::Backend::kFast : fb::Backend::kReference;
+    const fb::RowMatrixXf out = fb::Booster::from_tensors(appended, w, engine).boost(g, d);
+    ASSERT_EQ(out.cols(), 256);
+    EXPECT_LE((out.leftCols(128) - scale * network).cwiseAbs().maxCoeff(), 1e-5F) << fast;
+    for (Eigen::Index i = 0; i < out.rows(); ++i) {
+      const Eigen::RowVectorXf unit_input = d.row(i).normalized();
+      EXPECT_LE((out.row(i).rightCols(128) - 0.75F * scale * unit_input).cwiseAbs().maxCoeff(),
+                1e-6F);
+      EXPECT_NEAR(out.row(i).norm(), 1.0F, 1e-5F);
+    }
+  }
+  EXPECT_EQ(fb::Booster::from_tensors(appended, w)
+                .boost(fb::RowMatrixXf(0, 4), fb::RowMatrixXf(0, 128))
+                .cols(),
+            256);
 }
 
 TEST(Booster, OpenCvSiftOverloadAcceptsUint8AndFloat) {

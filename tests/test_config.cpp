@@ -132,6 +132,19 @@ TEST(Config, InconsistentFieldsAreNamed) {
                                 "output_dim": 512})"));
   EXPECT_EQ(appended.network_output_dim(), 256);
   EXPECT_EQ(fb::ModelConfig::from_json(appended.to_json()).to_json(), appended.to_json());
+  // An appended weighted input: float, unit output only, a weight >= 0, a width of its own.
+  EXPECT_NE(error_of(R"({"base": "SIFT+Boost-B", "append_input_weight": 0.5, "output_dim": 384})")
+                .find("float, L2-normalised output"),
+            std::string::npos);
+  EXPECT_NE(error_of(R"({"base": "SIFT+Boost-F", "append_input_weight": -1, "output_dim": 256})")
+                .find(">= 0"),
+            std::string::npos);
+  EXPECT_NE(error_of(R"({"base": "SIFT+Boost-F", "append_input_weight": 0.5})").find("exceed"),
+            std::string::npos);
+  const fb::ModelConfig weighted = fb::ModelConfig::from_json(nlohmann::json::parse(
+      R"({"base": "SIFT+Boost-F", "append_input_weight": 0.5, "output_dim": 256})"));
+  EXPECT_EQ(weighted.network_output_dim(), 128);
+  EXPECT_EQ(fb::ModelConfig::from_json(weighted.to_json()).append_input_weight, 0.5F);
   EXPECT_NE(
       error_of(R"({"base": "SIFT+Boost-F", "attentional_layers": 4.5})").find("must be an integer"),
       std::string::npos);

@@ -491,6 +491,10 @@ TEST(StrictConfig, FloatsMustBeFiniteAndInRange) {
       {R"("match": {"max_ratio": -0.8})", {"match.max_ratio must be in (0, 1]"}},
       {R"("match": {"max_distance": -1})", {"match.max_distance must be a finite number >= 0"}},
       {R"("match": {"max_distance": 1e300})", {"'match.max_distance'", "not a finite number"}},
+      {R"("append_input_weight": -0.5, "output_dim": 256)",
+       {"append_input_weight must be a finite number >= 0"}},
+      {R"("append_input_weight": 1e39, "output_dim": 256)",
+       {"'append_input_weight'", "is not a finite number"}},
   });
   // The edges are accepted: a ratio of 1 (no ratio test) and a distance of 0.
   const fb::ModelConfig edge = fb::ModelConfig::from_json(nlohmann::json::parse(

@@ -49,6 +49,10 @@ TEST(TorchModel, PublishedConfigurationsEqualTheNativeEngine) {
   mha.attention = fb::Attention::kMultiHead;
   mha.attentional_layers = 2;
   expect_torch_equals_native(mha);
+  fb::ModelConfig weighted = fb::registry_model("SIFT+Boost-F");
+  weighted.append_input_weight = 1.5F;
+  weighted.output_dim = 256;
+  expect_torch_equals_native(weighted);
 }
 
 TEST(TorchModel, RelaxedHammingAddsTheAppendedInputBits) {

@@ -1,6 +1,7 @@
 #include "featurebooster/core/booster.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <opencv2/core.hpp>
 
 #include "fast/fast_network.hpp"
@@ -80,6 +81,18 @@ RowMatrixXf descriptors_from_mat(const ModelConfig& c, const cv::Mat& d) {
       return mat_to_f32(d);
   }
   throw Error("unknown descriptor recipe");
+}
+
+// Unit rows [network's, weight * unit input] / sqrt(1 + weight^2) (the network's rows are unit),
+// whose squared distances add the input's, weighted.
+RowMatrixXf append_weighted_input(const RowMatrixXf& network, const RowMatrixXf& input,
+                                  float weight) {
+  RowMatrixXf unit = input;
+  l2_normalize_rows(unit);
+  RowMatrixXf joined(network.rows(), network.cols() + input.cols());
+  joined << network, weight * unit;
+  joined /= std::sqrt(1.0F + weight * weight);
+  return joined;
 }
 
 }  // namespace
@@ -198,6 +211,8 @@ RowMatrixXf Booster::boost(const RowMatrixXf& geometry, const RowMatrixXf& descr
     RowMatrixXf joined(out.rows(), config_.output_dim);
     joined << out, descriptors;
     out = std::move(joined);
+  } else if (config_.append_input_weight > 0.0F) {
+    out = append_weighted_input(out, descriptors, config_.append_input_weight);
   }
   // Every other entry point (raw buffers, binary, OpenCV) returns through here.
   check_finite_output(out, model);

@@ -67,8 +67,8 @@ std::string enum_name(const EnumName<Enum> (&table)[N], Enum value) {
 constexpr const char* kConfigKeys[] = {
     "name", "feature", "keypoint_dim", "keypoint_encoder", "descriptor_dim", "descriptor_encoder",
     "attentional_layers", "attention", "num_heads", "last_activation", "l2_normalization",
-    "output_dim", "binary", "append_input_bits", "layer_norm_eps", "geometry", "descriptor_input",
-    "opencv_size_divisor", "match", "reduced_precision",
+    "output_dim", "binary", "append_input_bits", "append_input_weight", "layer_norm_eps",
+    "geometry", "descriptor_input", "opencv_size_divisor", "match", "reduced_precision",
     // not written by to_json():
     "base", "weights"};
 constexpr const char* kMatchKeys[] = {"max_ratio", "max_distance"};
@@ -248,6 +248,7 @@ void apply_json(const json& j, ModelConfig& c) {
   read_int(j, "output_dim", c.output_dim);
   read_bool(j, "binary", c.binary);
   read_bool(j, "append_input_bits", c.append_input_bits);
+  read_float(j, "append_input_weight", c.append_input_weight);
   read_float(j, "layer_norm_eps", c.layer_norm_eps);
   read_float(j, "opencv_size_divisor", c.opencv_size_divisor);
   read_enum(j, "attention", kAttentions, c.attention);
@@ -289,8 +290,12 @@ void ModelConfig::check() const {
   require(!binary || output_dim % 8 == 0, n, "binary output_dim must be a multiple of 8");
   require(!append_input_bits || (binary && descriptor_input == DescriptorInput::kBitsPlusMinusOne),
           n, "append_input_bits needs binary input and output");
-  require(!append_input_bits || network_output_dim() >= 1, n,
-          "append_input_bits: output_dim must exceed descriptor_dim");
+  require(std::isfinite(append_input_weight) && append_input_weight >= 0.0F, n,
+          "append_input_weight must be a finite number >= 0");
+  require(append_input_weight == 0.0F || (!binary && l2_normalization), n,
+          "append_input_weight needs float, L2-normalised output (binary models append bits)");
+  require(!appends_input() || network_output_dim() >= 1, n,
+          "an appended input: output_dim must exceed descriptor_dim");
   in_range(num_heads, 1, descriptor_dim, "num_heads");
   require(attention != Attention::kMultiHead || descriptor_dim % num_heads == 0, n,
           "num_heads must divide descriptor_dim");
@@ -323,6 +328,7 @@ nlohmann::json ModelConfig::to_json() const {
   j["output_dim"] = output_dim;
   j["binary"] = binary;
   j["append_input_bits"] = append_input_bits;
+  j["append_input_weight"] = append_input_weight;
   j["layer_norm_eps"] = layer_norm_eps;
   j["geometry"] = enum_name(kGeometries, geometry);
   j["descriptor_input"] = enum_name(kDescriptorInputs, descriptor_input);

@@ -1,5 +1,7 @@
 #include "torch_model.hpp"
 
+#include <cmath>
+
 #include "fastap.hpp"
 #include "featurebooster/core/error.hpp"
 
@@ -120,6 +122,13 @@ torch::Tensor TorchBoosterImpl::forward(const torch::Tensor& geometry,
     y = torch::nn::functional::normalize(y, torch::nn::functional::NormalizeFuncOptions().dim(1));
   }
   if (config_.append_input_bits) y = torch::cat({y, descriptors}, 1);
+  if (config_.append_input_weight > 0.0F) {
+    // As Booster::boost: the unit input, weighted, after the unit output, the row unit again.
+    const double w = config_.append_input_weight;
+    const torch::Tensor unit = torch::nn::functional::normalize(
+        descriptors, torch::nn::functional::NormalizeFuncOptions().dim(1));
+    y = torch::cat({y, w * unit}, 1) / std::sqrt(1.0 + w * w);
+  }
   return y;
 }
 

@@ -39,6 +39,10 @@ struct ModelConfig {
   // Hamming distance adds theirs (ORB's pyramid duplicates of one corner stay apart where the
   // network alone makes them alike). output_dim counts both.
   bool append_input_bits = false;
+  // Float in and out (L2-normalised output): the input descriptor, L2-normalised and scaled by
+  // this weight, follows the network's, and the whole row is L2-normalised again, so that the
+  // squared distance is (network's + weight^2 * input's) / (1 + weight^2). 0: not appended.
+  float append_input_weight = 0.0F;
   float layer_norm_eps = 1e-6F;
   GeometryInput geometry = GeometryInput::kXYScaleOrientation;
   DescriptorInput descriptor_input = DescriptorInput::kL2Normalized;
@@ -48,8 +52,9 @@ struct ModelConfig {
   // for the default weights (model cards); others are refused unless forced.
   std::vector<std::string> reduced_precision;
 
-  // The final projection's width: output_dim less the appended input bits.
-  int network_output_dim() const { return output_dim - (append_input_bits ? descriptor_dim : 0); }
+  bool appends_input() const { return append_input_bits || append_input_weight > 0.0F; }
+  // The final projection's width: output_dim less the appended input.
+  int network_output_dim() const { return output_dim - (appends_input() ? descriptor_dim : 0); }
   // Throws featurebooster::Error naming the first inconsistent field.
   void check() const;
   nlohmann::json to_json() const;
